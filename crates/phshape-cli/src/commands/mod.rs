@@ -1,0 +1,3 @@
+//! One module per `phshape` subcommand.
+
+pub mod reconstruct;

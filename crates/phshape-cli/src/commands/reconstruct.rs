@@ -1,0 +1,223 @@
+//! `phshape reconstruct`: poses in, one JSON result per pose out.
+
+use crate::pose::{interpolate, PoseFile};
+use crate::spec::KnotSpec;
+use phshape::{reconstruct, shape_errors, Measurements, ModeChoice, ReconstructOptions};
+use serde::Serialize;
+
+/// What `reconstruct` does with each pose.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    /// Knots whose measured positions are used (the base always anchors).
+    pub positions: KnotSpec,
+    /// Knots whose measured tangents are used.
+    pub tangents: KnotSpec,
+    /// Output points uniform in arc length.
+    pub samples: usize,
+    /// Hard constraints for every used measurement.
+    pub exact: bool,
+    /// Curve model.
+    pub mode: ModeChoice,
+}
+
+/// Knot data of a result.
+#[derive(Clone, Debug, Serialize)]
+pub struct KnotsOut {
+    /// Arc length of each knot, mm.
+    pub arc_length: Vec<f64>,
+    /// Reconstructed knot positions, mm.
+    pub position: Vec<[f64; 3]>,
+    /// Reconstructed unit tangents.
+    pub tangent: Vec<[f64; 3]>,
+}
+
+/// Samples of a result.
+#[derive(Clone, Debug, Serialize)]
+pub struct SamplesOut {
+    /// Arc lengths, mm.
+    pub arc_length: Vec<f64>,
+    /// Positions, mm.
+    pub position: Vec<[f64; 3]>,
+}
+
+/// The solve report of a result.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReportOut {
+    /// Newton iterations.
+    pub iterations: usize,
+    /// Largest length or position residual, mm.
+    pub max_constraint_residual: f64,
+    /// Largest tangent residual, degrees.
+    pub max_tangent_residual_deg: f64,
+    /// Bending energy (eq. 13), mm.
+    pub cost: f64,
+    /// Wall time of the reconstruction, microseconds.
+    pub solve_time_us: f64,
+    /// `"planar"` or `"spatial"`.
+    pub mode: &'static str,
+    /// Scalar constraints.
+    pub num_constraints: usize,
+    /// Free unknowns after the gauge is fixed.
+    pub degrees_of_freedom: usize,
+}
+
+/// Errors against the pose's ground truth.
+#[derive(Clone, Debug, Serialize)]
+pub struct ErrorsOut {
+    /// RMS distance by arc length (eq. 19), mm.
+    pub rms_mm: f64,
+    /// The same, % of the backbone length.
+    pub rms_pct: f64,
+    /// Tip distance (eq. 20), mm.
+    pub end_knot_mm: f64,
+    /// The same, % of the backbone length.
+    pub end_knot_pct: f64,
+}
+
+/// One pose's result, the JSON contract of `phshape reconstruct`.
+#[derive(Clone, Debug, Serialize)]
+pub struct PoseResult {
+    /// The pose's name (null when unnamed or unreadable).
+    pub name: Option<String>,
+    /// `converged`, `not_converged`, `infeasible` or `invalid_input`.
+    pub status: &'static str,
+    /// Why, when not converged.
+    pub message: String,
+    /// Segment lengths, mm.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub segment_lengths: Option<Vec<f64>>,
+    /// Knot data.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub knots: Option<KnotsOut>,
+    /// Samples.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples: Option<SamplesOut>,
+    /// Solve report.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub report: Option<ReportOut>,
+    /// Errors against ground truth, when the pose has it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub errors: Option<ErrorsOut>,
+}
+
+impl PoseResult {
+    /// An `invalid_input` result.
+    pub fn invalid(name: Option<String>, message: String) -> Self {
+        Self {
+            name,
+            status: "invalid_input",
+            message,
+            segment_lengths: None,
+            knots: None,
+            samples: None,
+            report: None,
+            errors: None,
+        }
+    }
+
+    /// Whether the pose was rejected as invalid input.
+    pub fn is_invalid(&self) -> bool {
+        self.status == "invalid_input"
+    }
+}
+
+fn array(v: nalgebra::Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// The measurements selected by `settings` from a parsed pose.
+pub fn measurements(pose: &PoseFile, settings: &Settings) -> anyhow::Result<Measurements> {
+    let num_knots = pose.num_knots();
+    for (flag, spec) in [
+        ("--positions", &settings.positions),
+        ("--tangents", &settings.tangents),
+    ] {
+        if let Some(k) = spec.out_of_range(num_knots) {
+            anyhow::bail!("{flag}: knot {k} does not exist (this pose has knots 1 to {num_knots})");
+        }
+    }
+    let mut positions = pose.positions()?;
+    let mut tangents = pose.tangents()?;
+    for (k, p) in positions.iter_mut().enumerate().skip(1) {
+        if !settings.positions.contains(k) {
+            *p = None;
+        }
+    }
+    for (k, t) in tangents.iter_mut().enumerate() {
+        if !settings.tangents.contains(k) {
+            *t = None;
+        }
+    }
+    Ok(Measurements::from_knots(
+        pose.segment_lengths.clone(),
+        &positions,
+        &tangents,
+    )?)
+}
+
+/// Reconstructs one pose given as JSON text. Never fails: bad input is an `invalid_input`
+/// result naming what was wrong.
+pub fn run_pose(text: &str, settings: &Settings) -> PoseResult {
+    let pose = match PoseFile::parse(text) {
+        Ok(pose) => pose,
+        Err(e) => return PoseResult::invalid(None, e.to_string()),
+    };
+    match run_parsed(&pose, settings) {
+        Ok(result) => result,
+        Err(e) => PoseResult::invalid(pose.name.clone(), format!("{e:#}")),
+    }
+}
+
+fn run_parsed(pose: &PoseFile, settings: &Settings) -> anyhow::Result<PoseResult> {
+    let measurements = measurements(pose, settings)?;
+    let ground_truth = pose.ground_truth()?;
+    let options = ReconstructOptions {
+        mode: settings.mode,
+        ..ReconstructOptions::default()
+    };
+    // Until the noise-aware estimator exists every solve uses exact constraints, so
+    // `settings.exact` changes nothing yet.
+    let _ = settings.exact;
+    let shape = reconstruct(&measurements, &options)?;
+    let spline = &shape.spline;
+    let n = spline.num_segments();
+    let samples = spline.sample_uniform(settings.samples);
+    let total_mm = measurements.total_length_mm();
+    let errors = ground_truth.map(|truth| {
+        let tip = interpolate(&truth, total_mm);
+        let e = shape_errors(spline, &truth, tip).expect("ground truth has stations");
+        ErrorsOut {
+            rms_mm: e.rms_mm,
+            rms_pct: 100.0 * e.rms_mm / total_mm,
+            end_knot_mm: e.end_knot_mm,
+            end_knot_pct: 100.0 * e.end_knot_mm / total_mm,
+        }
+    });
+    let report = &shape.report;
+    Ok(PoseResult {
+        name: pose.name.clone(),
+        status: report.status.as_str(),
+        message: report.message.clone(),
+        segment_lengths: Some(measurements.segment_lengths_mm().to_vec()),
+        knots: Some(KnotsOut {
+            arc_length: spline.knot_arc_lengths_mm().to_vec(),
+            position: (0..=n).map(|k| array(spline.knot_position_mm(k))).collect(),
+            tangent: (0..=n).map(|k| array(spline.knot_tangent(k))).collect(),
+        }),
+        samples: Some(SamplesOut {
+            arc_length: samples.iter().map(|p| p.arc_length_mm).collect(),
+            position: samples.iter().map(|p| array(p.position_mm)).collect(),
+        }),
+        report: Some(ReportOut {
+            iterations: report.iterations,
+            max_constraint_residual: report.max_constraint_residual_mm,
+            max_tangent_residual_deg: report.max_tangent_residual_deg,
+            cost: report.cost,
+            solve_time_us: report.solve_time.as_secs_f64() * 1e6,
+            mode: report.mode.name(),
+            num_constraints: report.num_constraints,
+            degrees_of_freedom: report.degrees_of_freedom,
+        }),
+        errors,
+    })
+}

@@ -1,0 +1,133 @@
+//! Knot tangents: the hodograph at a knot, and the direction form of method section 3.1.
+//!
+//! At knot `k` (`0..=N`) the Hopf values are `alpha = (a_k + a_{k+1})/2`,
+//! `beta = (b_k + b_{k+1})/2` (the start of segment `k + 1`, or the end of segment `N`).
+//! An IMU measures the direction `t` of `h(alpha, beta)`, not the parametric speed. With a
+//! unit Hopf preimage `(A, B)` of `t`, `h(alpha, beta)` points along `t` exactly when
+//! `(alpha, beta)` is a complex multiple of `(A, B)`, i.e.
+//!
+//! ```text
+//! B alpha - A beta = 0        (one complex linear equation; one real one in the planar mode)
+//! ```
+//!
+//! Writing `(alpha, beta) = lambda (A, B) + mu (-conj B, conj A)` (an orthonormal basis of
+//! `C^2`) gives `B alpha - A beta = -mu` and `tan(theta/2) = |mu| / |lambda|`, so
+//! `|B alpha - A beta| = sqrt(sigma) sin(theta / 2)` exactly, with `theta` the angle between
+//! the curve's tangent and `t` and `sigma` the parametric speed at the knot.
+
+use super::{add_im_product, add_part, add_re_product, ComplexLinear, Window};
+use crate::hopf::hopf_preimage;
+use crate::layout::{Component, Layout, Mode};
+use crate::quadratic::LocalQuadratic;
+use nalgebra::{Complex, Vector3};
+
+fn knot_values(window: &Window, knot: usize) -> (ComplexLinear, ComplexLinear) {
+    let half = Complex::new(0.5, 0.0);
+    let value = |c| {
+        window
+            .coefficient(knot, c)
+            .scaled(half)
+            .plus(half, &window.coefficient(knot + 1, c))
+    };
+    (value(Component::A), value(Component::B))
+}
+
+/// The direction constraint `B alpha - A beta = 0` at knot `k` for the measured direction
+/// `tangent`: its real and imaginary parts (spatial) or its real part (planar; the imaginary
+/// part vanishes identically there). `None` for a zero or non-finite direction.
+///
+/// In the planar mode the tangent's z component must be zero for the form to be exact; the
+/// caller checks that.
+pub fn knot_direction(
+    layout: Layout,
+    knot: usize,
+    tangent: &Vector3<f64>,
+) -> Option<Vec<LocalQuadratic>> {
+    let (big_a, big_b) = hopf_preimage(tangent)?;
+    let window = Window::new(layout, knot, 2);
+    let (alpha, beta) = knot_values(&window, knot);
+    let residual = alpha.scaled(big_b).plus(-big_a, &beta);
+    let parts: &[bool] = match layout.mode {
+        Mode::Spatial => &[false, true],
+        Mode::Planar => &[false],
+    };
+    Some(
+        parts
+            .iter()
+            .map(|&imaginary| {
+                let mut form = window.zero_form();
+                add_part(&mut form, 1.0, &residual, imaginary);
+                form
+            })
+            .collect(),
+    )
+}
+
+/// The hodograph `r'` at knot `k` as three quadratic forms (the paper's `h_k` of eq. 15).
+pub fn knot_hodograph(layout: Layout, knot: usize) -> [LocalQuadratic; 3] {
+    let window = Window::new(layout, knot, 2);
+    let (alpha, beta) = knot_values(&window, knot);
+    let mut forms = [window.zero_form(), window.zero_form(), window.zero_form()];
+    add_re_product(&mut forms[0], 1.0, &alpha, &alpha);
+    add_re_product(&mut forms[0], -1.0, &beta, &beta);
+    add_re_product(&mut forms[1], 2.0, &alpha, &beta);
+    add_im_product(&mut forms[2], 2.0, &alpha, &beta);
+    forms
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constraints::test_support::{layouts, random_x};
+    use crate::spline::PhSpline;
+
+    #[test]
+    fn knot_hodograph_matches_the_spline() {
+        for (n, layout) in layouts().into_iter().enumerate() {
+            let x = random_x(layout, 400 + n as u64);
+            let (a, b) = layout.coefficients(&x, 1.0);
+            let spline = PhSpline::from_coefficients(a, b, Vector3::zeros());
+            for k in 0..=layout.num_segments {
+                let forms = knot_hodograph(layout, k);
+                let closed =
+                    Vector3::new(forms[0].value(&x), forms[1].value(&x), forms[2].value(&x));
+                let exact = if k == 0 {
+                    spline.segments()[0].hodograph(0.0)
+                } else {
+                    spline.segments()[k - 1].hodograph(1.0)
+                };
+                assert!((closed - exact).norm() <= 1e-13 * exact.norm().max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn direction_residual_is_sqrt_speed_times_sine_of_half_the_angle() {
+        for (n, layout) in layouts().into_iter().enumerate() {
+            let x = random_x(layout, 500 + n as u64);
+            for k in 0..=layout.num_segments {
+                let h = knot_hodograph(layout, k);
+                let hodograph = Vector3::new(h[0].value(&x), h[1].value(&x), h[2].value(&x));
+                let measured = match layout.mode {
+                    Mode::Spatial => Vector3::new(0.3, -0.5, 0.8),
+                    Mode::Planar => Vector3::new(-0.6, 0.8, 0.0),
+                };
+                let forms = knot_direction(layout, k, &measured).unwrap();
+                let residual: f64 = forms
+                    .iter()
+                    .map(|f| f.value(&x).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let angle = hodograph.angle(&measured);
+                let expected = hodograph.norm().sqrt() * (angle / 2.0).sin();
+                assert!(
+                    (residual - expected).abs() < 1e-12,
+                    "{residual} vs {expected}"
+                );
+                // Zero along the curve's own tangent.
+                let own = knot_direction(layout, k, &hodograph).unwrap();
+                assert!(own.iter().all(|f| f.value(&x).abs() < 1e-12));
+            }
+        }
+    }
+}

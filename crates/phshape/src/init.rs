@@ -1,0 +1,148 @@
+//! Starting points for the Newton iteration: Appendices A and B of the paper, made robust
+//! (method note, section 3.4).
+//!
+//! Appendix A's idea: treat each segment's middle coefficient pair `(a_i, b_i)` as if the
+//! segment were straight, so `h(a_i, b_i)` points along the segment and
+//! `|a_i|^2 + |b_i|^2 = l_i` (eq. 22). Here the direction comes from the best available
+//! evidence (the chord when both end knots are seen, else the mean of the measured end
+//! tangents, else the chord of the run of unseen knots, else a neighbour's direction), the
+//! preimage from [`hopf_preimage`] (no `arctan(Dz/Dy)` and no 0/0 for a segment along x),
+//! and the free phases in closed form: each pair is rotated by the phase that maximizes
+//! `Re <c_i, c_{i-1}>`, which minimizes `|a_i - a_{i-1}|^2 + |b_i - b_{i-1}|^2` (eq. 24) —
+//! a sign choice in the planar mode. The end pairs follow from the end tangents when they are
+//! measured (`(a_0 + a_1)/2` along `t_0`), else by linear extrapolation (Step 3).
+
+use crate::hopf::hopf_preimage;
+use crate::layout::{Layout, Mode};
+use crate::measurements::Measurements;
+use crate::problem::Selection;
+use nalgebra::{Complex, Vector3};
+
+type Pair = (Complex<f64>, Complex<f64>);
+
+/// `c` rotated by the phase (spatial) or sign (planar) that best aligns it with `reference`.
+fn aligned(mode: Mode, c: Pair, reference: Pair) -> Pair {
+    let inner = c.0 * reference.0.conj() + c.1 * reference.1.conj();
+    let rotation = match mode {
+        Mode::Spatial if inner.norm() > 0.0 => inner.conj() / inner.norm(),
+        Mode::Spatial => Complex::new(1.0, 0.0),
+        Mode::Planar => Complex::new(if inner.re < 0.0 { -1.0 } else { 1.0 }, 0.0),
+    };
+    (c.0 * rotation, c.1 * rotation)
+}
+
+/// The pair of norm `sqrt(length)` whose Hopf image points along `direction`.
+fn scaled_preimage(direction: &Vector3<f64>, length: f64) -> Pair {
+    let (a, b) =
+        hopf_preimage(direction).unwrap_or((Complex::new(1.0, 0.0), Complex::new(0.0, 0.0)));
+    let s = length.sqrt();
+    (a * s, b * s)
+}
+
+/// The best available direction estimate of each segment (see the module docs).
+fn segment_directions(m: &Measurements, selection: Selection) -> Vec<Vector3<f64>> {
+    let n = m.num_segments();
+    let position = |k: usize| {
+        if selection.positions {
+            m.position_mm(k)
+        } else {
+            None
+        }
+    };
+    let tangent = |k: usize| {
+        if selection.tangents {
+            m.tangent(k)
+        } else {
+            None
+        }
+    };
+    let direction = |v: Vector3<f64>| v.try_normalize(1e-12);
+    let mut estimates: Vec<Option<Vector3<f64>>> = (0..n)
+        .map(|i| {
+            let chord = match (position(i), position(i + 1)) {
+                (Some(p), Some(q)) => direction(q - p),
+                _ => None,
+            };
+            let mean_tangent = match (tangent(i), tangent(i + 1)) {
+                (Some(t), Some(u)) => direction(t + u).or(Some(t)),
+                (Some(t), None) | (None, Some(t)) => Some(t),
+                (None, None) => None,
+            };
+            let gap_chord = || {
+                let before = (0..=i).rev().find(|&k| position(k).is_some())?;
+                let after = (i + 1..=n).find(|&k| position(k).is_some())?;
+                direction(position(after)? - position(before)?)
+            };
+            chord.or(mean_tangent).or_else(gap_chord)
+        })
+        .collect();
+    // Fill the segments with no evidence from their neighbours (tip side first, then base).
+    for i in 1..n {
+        if estimates[i].is_none() {
+            estimates[i] = estimates[i - 1];
+        }
+    }
+    for i in (0..n.saturating_sub(1)).rev() {
+        if estimates[i].is_none() {
+            estimates[i] = estimates[i + 1];
+        }
+    }
+    estimates
+        .into_iter()
+        .map(|d| d.unwrap_or_else(Vector3::x))
+        .collect()
+}
+
+/// The starting vector `x` (scaled units: lengths divided by `unit_mm`).
+pub(crate) fn initial_guess(
+    layout: Layout,
+    m: &Measurements,
+    unit_mm: f64,
+    selection: Selection,
+) -> Vec<f64> {
+    let n = m.num_segments();
+    let mode = layout.mode;
+    let lengths: Vec<f64> = m.segment_lengths_mm().iter().map(|l| l / unit_mm).collect();
+    let directions = segment_directions(m, selection);
+    let mut middle: Vec<Pair> = Vec::with_capacity(n);
+    for i in 0..n {
+        let c = scaled_preimage(&directions[i], lengths[i]);
+        middle.push(match middle.last() {
+            Some(&previous) => aligned(mode, c, previous),
+            None => c,
+        });
+    }
+    let tangent = |k: usize| {
+        if selection.tangents {
+            m.tangent(k)
+        } else {
+            None
+        }
+    };
+    let extrapolate = |inner: Pair, next: Option<Pair>| match next {
+        Some(next) => (inner.0 * 2.0 - next.0, inner.1 * 2.0 - next.1),
+        None => inner,
+    };
+    let end_pair = |knot: usize, inner: Pair, next: Option<Pair>, length: f64| match tangent(knot) {
+        // (c_end + inner)/2 along the measured tangent with speed ~ the segment length.
+        Some(t) => {
+            let w = aligned(mode, scaled_preimage(&t, length), inner);
+            (w.0 * 2.0 - inner.0, w.1 * 2.0 - inner.1)
+        }
+        None => extrapolate(inner, next),
+    };
+    let first = end_pair(0, middle[0], middle.get(1).copied(), lengths[0]);
+    let last = end_pair(
+        n,
+        middle[n - 1],
+        n.checked_sub(2).map(|i| middle[i]),
+        lengths[n - 1],
+    );
+    let mut x = vec![0.0; layout.num_variables()];
+    layout.set_coefficient(&mut x, 0, first.0, first.1);
+    for (i, c) in middle.iter().enumerate() {
+        layout.set_coefficient(&mut x, i + 1, c.0, c.1);
+    }
+    layout.set_coefficient(&mut x, n + 1, last.0, last.1);
+    x
+}

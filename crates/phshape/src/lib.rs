@@ -1,0 +1,58 @@
+//! # phshape
+//!
+//! Backbone shape reconstruction of soft and continuum manipulators from IMUs (knot
+//! tangents) and camera markers (knot positions), with a C2 chain of quintic
+//! Pythagorean-hodograph (PH) curves whose arc lengths are exact.
+//!
+//! `N` segments of known lengths join `N + 1` knots, numbered `0..=N` from the base in this
+//! API (the paper and every message number them from 1). The backbone is the spline of least
+//! bending energy (the paper's eq. 13) that has every segment at its length and agrees with
+//! the sensors: positions only, tangents only, or both with any markers occluded. See
+//! `shared/docs/method.md` for the formulation and the paper's errors that are corrected here.
+//!
+//! **Units.** Lengths and positions in millimetres (`_mm`), angles in degrees where named
+//! `_deg`, tangents as unit vectors, all in one measurement frame with the base at its
+//! anchor. Coefficients `a_k`, `b_k` are in sqrt(mm).
+//!
+//! ```
+//! use nalgebra::Vector3;
+//! use phshape::{reconstruct, Measurements, ReconstructOptions, Status};
+//!
+//! // Two 100 mm segments; markers at the middle knot and the tip of a quarter circle.
+//! let r = 200.0 / std::f64::consts::FRAC_PI_2;
+//! let on_arc = |s: f64| Vector3::new(r * (s / r).sin(), r * (1.0 - (s / r).cos()), 0.0);
+//! let measurements = Measurements::new(vec![100.0, 100.0])?
+//!     .with_position(1, on_arc(100.0))?
+//!     .with_position(2, on_arc(200.0))?;
+//! let shape = reconstruct(&measurements, &ReconstructOptions::default())?;
+//! assert_eq!(shape.report.status, Status::Converged);
+//! assert!((shape.spline.knot_position_mm(2) - on_arc(200.0)).norm() < 1e-8);
+//! assert!((shape.spline.total_length_mm() - 200.0).abs() < 1e-8);
+//! # Ok::<(), phshape::Error>(())
+//! ```
+
+pub mod constraints;
+mod error;
+pub mod hopf;
+mod init;
+pub mod layout;
+mod measurements;
+pub mod metrics;
+pub mod ph;
+mod problem;
+pub mod quadratic;
+pub mod quadrature;
+mod reconstruct;
+pub mod solver;
+pub mod spline;
+
+pub use error::Error;
+pub use layout::Mode;
+pub use measurements::Measurements;
+pub use metrics::{shape_errors, ShapeErrors};
+pub use ph::PhQuintic;
+pub use problem::ConstraintKind;
+pub use reconstruct::{
+    reconstruct, ModeChoice, ReconstructOptions, Reconstruction, Report, Status,
+};
+pub use spline::{BackbonePoint, PhSpline};

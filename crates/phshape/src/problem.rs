@@ -1,0 +1,215 @@
+//! The assembled reconstruction problem: bending energy and exact constraints from the
+//! measurements, as quadratic forms, behind the solver's [`Problem`] trait.
+//!
+//! The problem is posed in scaled units: lengths divided by `unit_mm` (the mean segment
+//! length), so the coefficients are of order one whatever the robot's size; physical
+//! coefficients are the scaled ones times `sqrt(unit_mm)`.
+
+use crate::constraints::{
+    bending_energy, displacement_between_knots, knot_direction, segment_length,
+};
+use crate::layout::{Layout, Mode};
+use crate::measurements::Measurements;
+use crate::quadratic::LocalQuadratic;
+use crate::solver::Problem;
+use nalgebra::DMatrix;
+
+/// What one scalar constraint of the problem stands for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConstraintKind {
+    /// `L_i = l_i` for a 0-based segment.
+    Length {
+        /// 0-based segment index.
+        segment: usize,
+    },
+    /// One coordinate of `p_to - p_from` between two seen knots (0-based).
+    Displacement {
+        /// Nearer knot.
+        from: usize,
+        /// Farther knot.
+        to: usize,
+        /// 0, 1, 2 for x, y, z.
+        axis: usize,
+    },
+    /// One part of the direction form `B alpha - A beta = 0` at a knot.
+    Tangent {
+        /// 0-based knot index.
+        knot: usize,
+        /// 0 real part, 1 imaginary part.
+        part: usize,
+    },
+}
+
+impl std::fmt::Display for ConstraintKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        const AXES: [&str; 3] = ["x", "y", "z"];
+        match *self {
+            ConstraintKind::Length { segment } => write!(f, "length of segment {}", segment + 1),
+            ConstraintKind::Displacement { from, to, axis } => {
+                write!(
+                    f,
+                    "{} displacement from knot {} to knot {}",
+                    AXES[axis],
+                    from + 1,
+                    to + 1
+                )
+            }
+            ConstraintKind::Tangent { knot, .. } => write!(f, "tangent at knot {}", knot + 1),
+        }
+    }
+}
+
+/// Which measurements become constraints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Selection {
+    pub positions: bool,
+    pub tangents: bool,
+}
+
+/// The exact-constraint problem of method section 2, corrected as in section 3.
+pub(crate) struct ReconstructionProblem {
+    layout: Layout,
+    energy: Vec<LocalQuadratic>,
+    constraints: Vec<LocalQuadratic>,
+    kinds: Vec<ConstraintKind>,
+}
+
+impl ReconstructionProblem {
+    /// `min f (eq. 13) s.t. lengths, displacements between consecutive seen knots, and the
+    /// direction form at every measured tangent`, in units of `unit_mm`.
+    pub fn exact(
+        layout: Layout,
+        measurements: &Measurements,
+        unit_mm: f64,
+        selection: Selection,
+    ) -> Self {
+        let n = layout.num_segments;
+        let energy = (1..=n).map(|i| bending_energy(layout, i)).collect();
+        let mut constraints = Vec::new();
+        let mut kinds = Vec::new();
+        for (segment, &l) in measurements.segment_lengths_mm().iter().enumerate() {
+            let mut form = segment_length(layout, segment + 1);
+            form.add_constant(-l / unit_mm);
+            constraints.push(form);
+            kinds.push(ConstraintKind::Length { segment });
+        }
+        if selection.positions {
+            let axes = match layout.mode {
+                Mode::Planar => 2,
+                Mode::Spatial => 3,
+            };
+            let mut from = 0;
+            for to in measurements.seen_knots() {
+                let chord = (measurements.position_mm(to).expect("seen")
+                    - measurements.position_mm(from).expect("seen"))
+                    / unit_mm;
+                let forms = displacement_between_knots(layout, from, to);
+                for (axis, mut form) in forms.into_iter().enumerate().take(axes) {
+                    form.add_constant(-chord[axis]);
+                    constraints.push(form);
+                    kinds.push(ConstraintKind::Displacement { from, to, axis });
+                }
+                from = to;
+            }
+        }
+        if selection.tangents {
+            for knot in measurements.tangent_knots() {
+                let tangent = measurements.tangent(knot).expect("measured");
+                let forms = knot_direction(layout, knot, &tangent).expect("validated unit tangent");
+                for (part, form) in forms.into_iter().enumerate() {
+                    constraints.push(form);
+                    kinds.push(ConstraintKind::Tangent { knot, part });
+                }
+            }
+        }
+        Self {
+            layout,
+            energy,
+            constraints,
+            kinds,
+        }
+    }
+
+    /// What constraint `index` stands for.
+    pub fn kind(&self, index: usize) -> ConstraintKind {
+        self.kinds[index]
+    }
+
+    /// Unknowns left after the gauge is fixed.
+    pub fn degrees_of_freedom(&self) -> usize {
+        self.layout.num_variables() - self.num_gauge_rows()
+    }
+}
+
+impl Problem for ReconstructionProblem {
+    fn num_variables(&self) -> usize {
+        self.layout.num_variables()
+    }
+
+    fn num_constraints(&self) -> usize {
+        self.constraints.len()
+    }
+
+    fn objective(&self, x: &[f64]) -> f64 {
+        self.energy.iter().map(|q| q.value(x)).sum()
+    }
+
+    fn objective_gradient(&self, x: &[f64], gradient: &mut [f64]) {
+        gradient.fill(0.0);
+        for q in &self.energy {
+            q.add_gradient(x, 1.0, gradient);
+        }
+    }
+
+    fn constraints(&self, x: &[f64], values: &mut [f64]) {
+        for (v, q) in values.iter_mut().zip(&self.constraints) {
+            *v = q.value(x);
+        }
+    }
+
+    fn constraint_jacobian(&self, x: &[f64], jacobian: &mut DMatrix<f64>) {
+        jacobian.fill(0.0);
+        for (row, q) in self.constraints.iter().enumerate() {
+            q.add_gradient_to_row(x, 1.0, jacobian, row);
+        }
+    }
+
+    fn lagrangian_hessian(&self, _x: &[f64], multipliers: &[f64], hessian: &mut DMatrix<f64>) {
+        hessian.fill(0.0);
+        for q in &self.energy {
+            q.add_hessian(1.0, hessian);
+        }
+        for (q, &lambda) in self.constraints.iter().zip(multipliers) {
+            if lambda != 0.0 {
+                q.add_hessian(lambda, hessian);
+            }
+        }
+    }
+
+    fn num_gauge_rows(&self) -> usize {
+        match self.layout.mode {
+            Mode::Planar => 0,
+            Mode::Spatial => 1,
+        }
+    }
+
+    /// The gauge `(a_k, b_k) -> e^{i phi} (a_k, b_k)` (method section 3.2): the step is kept
+    /// orthogonal to the orbit direction `i (a_j, b_j)` of the largest coefficient pair `j`.
+    fn gauge_rows(&self, x: &[f64], rows: &mut DMatrix<f64>) {
+        if self.layout.mode == Mode::Planar {
+            return;
+        }
+        rows.fill(0.0);
+        let block = (0..self.layout.num_coefficients())
+            .max_by(|&i, &j| {
+                let size = |k: usize| x[4 * k..4 * k + 4].iter().map(|v| v * v).sum::<f64>();
+                size(i).total_cmp(&size(j))
+            })
+            .expect("at least three coefficients");
+        let v = &x[4 * block..4 * block + 4];
+        let orbit = [-v[1], v[0], -v[3], v[2]];
+        for (i, o) in orbit.iter().enumerate() {
+            rows[(0, 4 * block + i)] = *o;
+        }
+    }
+}

@@ -1,0 +1,316 @@
+//! Sensors and lengths in, backbone out: the problem is assembled, started, solved and its
+//! result checked against every measurement it used.
+
+use crate::error::Error;
+use crate::init::initial_guess;
+use crate::layout::{Layout, Mode};
+use crate::measurements::Measurements;
+use crate::problem::{ReconstructionProblem, Selection};
+use crate::solver::{self, Problem, SolverOptions, SolverReport, SolverWorkspace, Termination};
+use crate::spline::PhSpline;
+use std::time::{Duration, Instant};
+
+/// Which curve model to use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ModeChoice {
+    /// Planar when every measurement lies in the x-y plane through the base, else spatial.
+    #[default]
+    Auto,
+    /// Always the planar model (the data must be in the x-y plane).
+    Planar,
+    /// Always the spatial model (planar data still gives a planar shape).
+    Spatial,
+}
+
+/// Settings of a reconstruction.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReconstructOptions {
+    /// Curve model.
+    pub mode: ModeChoice,
+    /// Newton/SQP settings, in the problem's scaled units (lengths divided by the mean
+    /// segment length).
+    pub solver: SolverOptions,
+}
+
+/// How a reconstruction ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    /// Every constraint is met to tolerance and the shape is a stationary point of the energy.
+    Converged,
+    /// The solver stopped before convergence; the shape is the last iterate.
+    NotConverged,
+    /// The constraints cannot all be met (inconsistent or over-determined data); the shape is
+    /// the iterate of least violation found.
+    Infeasible,
+}
+
+impl Status {
+    /// `"converged"`, `"not_converged"` or `"infeasible"`, as in the CLI's JSON.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Status::Converged => "converged",
+            Status::NotConverged => "not_converged",
+            Status::Infeasible => "infeasible",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// What the solve did and how well the result meets the measurements.
+///
+/// Every field is reliable for every status: residuals are measured on the returned spline.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Report {
+    /// How the solve ended.
+    pub status: Status,
+    /// One sentence on why (empty when converged).
+    pub message: String,
+    /// The model used.
+    pub mode: Mode,
+    /// Newton iterations over all stages.
+    pub iterations: usize,
+    /// Largest `|L_i - l_i|` and `|p_k - measured p_k|` over the used constraints, mm.
+    pub max_constraint_residual_mm: f64,
+    /// Largest angle between a measured tangent and the curve's, degrees (0 without tangents).
+    pub max_tangent_residual_deg: f64,
+    /// The bending energy of eq. 13 at the result, mm.
+    pub cost: f64,
+    /// Number of scalar equality constraints.
+    pub num_constraints: usize,
+    /// Free unknowns of the model after the gauge is fixed.
+    pub degrees_of_freedom: usize,
+    /// Wall time of the whole reconstruction (assembly, start, solve, checks).
+    pub solve_time: Duration,
+}
+
+impl std::fmt::Display for Report {
+    /// One line: status, iterations, residuals, cost, time.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} ({} model) in {} iterations, max residual {:.2e} mm / {:.2e} deg, cost {:.6}, {:.1} us",
+            self.status,
+            self.mode.name(),
+            self.iterations,
+            self.max_constraint_residual_mm,
+            self.max_tangent_residual_deg,
+            self.cost,
+            self.solve_time.as_secs_f64() * 1e6
+        )?;
+        if !self.message.is_empty() {
+            write!(f, ": {}", self.message)?;
+        }
+        Ok(())
+    }
+}
+
+/// A reconstructed backbone and its report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reconstruction {
+    /// The backbone.
+    pub spline: PhSpline,
+    /// How it was found and how well it fits.
+    pub report: Report,
+}
+
+/// Tolerance on `z` for the automatic planar test, relative to the backbone length.
+const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-9;
+
+fn choose_mode(m: &Measurements, choice: ModeChoice) -> Result<Mode, Error> {
+    let tolerance_mm = PLANAR_RELATIVE_TOLERANCE * m.total_length_mm();
+    match choice {
+        ModeChoice::Spatial => Ok(Mode::Spatial),
+        ModeChoice::Planar => match m.first_out_of_plane(tolerance_mm) {
+            Some(err) => Err(err),
+            None => Ok(Mode::Planar),
+        },
+        ModeChoice::Auto => Ok(if m.is_planar(tolerance_mm) {
+            Mode::Planar
+        } else {
+            Mode::Spatial
+        }),
+    }
+}
+
+/// With exact constraints, a chord longer than the backbone between two consecutive seen
+/// knots has no solution.
+fn check_chords(m: &Measurements) -> Result<(), Error> {
+    let mut from = 0;
+    for to in m.seen_knots() {
+        let chord_mm =
+            (m.position_mm(to).expect("seen") - m.position_mm(from).expect("seen")).norm();
+        let length_mm: f64 = m.segment_lengths_mm()[from..to].iter().sum();
+        if chord_mm > length_mm * (1.0 + 1e-12) {
+            return Err(Error::ChordTooLong {
+                from_knot: from,
+                to_knot: to,
+                chord_mm,
+                length_mm,
+            });
+        }
+        from = to;
+    }
+    Ok(())
+}
+
+struct Stage {
+    report: SolverReport,
+    x: Vec<f64>,
+    problem: ReconstructionProblem,
+}
+
+fn run_stage(
+    layout: Layout,
+    m: &Measurements,
+    unit_mm: f64,
+    selection: Selection,
+    start: &[f64],
+    options: &SolverOptions,
+) -> Stage {
+    let problem = ReconstructionProblem::exact(layout, m, unit_mm, selection);
+    let mut workspace = SolverWorkspace::new(&problem);
+    let report = solver::solve(&problem, start, options, &mut workspace);
+    Stage {
+        report,
+        x: workspace.solution().to_vec(),
+        problem,
+    }
+}
+
+/// Reconstructs the backbone from `measurements` with exact constraints: the segment lengths,
+/// the displacement between every two consecutive seen knots (the base always counts as
+/// seen), and the direction of every measured tangent, minimizing the bending energy of
+/// eq. 13 (method note, sections 2 and 3).
+///
+/// Fusion (positions and tangents) starts from the tangent-only solution, which in turn
+/// starts from the robust Appendix B guess; position-only starts from Appendix A.
+///
+/// `Err` for input that cannot be posed (see [`Error`]); a solve that does not converge or
+/// constraints that cannot be met come back as `Ok` with the [`Status`] saying so.
+pub fn reconstruct(
+    measurements: &Measurements,
+    options: &ReconstructOptions,
+) -> Result<Reconstruction, Error> {
+    let started = Instant::now();
+    let m = measurements;
+    let mode = choose_mode(m, options.mode)?;
+    check_chords(m)?;
+    let layout = Layout {
+        mode,
+        num_segments: m.num_segments(),
+    };
+    let unit_mm = m.total_length_mm() / m.num_segments() as f64;
+    let has_positions = m.seen_knots().next().is_some();
+    let has_tangents = m.tangent_knots().next().is_some();
+    let full = Selection {
+        positions: has_positions,
+        tangents: has_tangents,
+    };
+
+    let mut iterations = 0;
+    let start = if has_positions && has_tangents {
+        let tangents_only = Selection {
+            positions: false,
+            tangents: true,
+        };
+        let guess = initial_guess(layout, m, unit_mm, tangents_only);
+        let stage = run_stage(layout, m, unit_mm, tangents_only, &guess, &options.solver);
+        iterations += stage.report.iterations;
+        if stage.report.termination == Termination::Converged {
+            stage.x
+        } else {
+            initial_guess(layout, m, unit_mm, full)
+        }
+    } else {
+        initial_guess(layout, m, unit_mm, full)
+    };
+    let stage = run_stage(layout, m, unit_mm, full, &start, &options.solver);
+    iterations += stage.report.iterations;
+
+    let (a, b) = layout.coefficients(&stage.x, unit_mm.sqrt());
+    let spline = PhSpline::from_coefficients(a, b, m.base_position_mm());
+    let (status, message) = status_and_message(&stage);
+    let report = Report {
+        status,
+        message,
+        mode,
+        iterations,
+        max_constraint_residual_mm: max_constraint_residual_mm(&spline, m),
+        max_tangent_residual_deg: max_tangent_residual_deg(&spline, m),
+        cost: stage.problem.objective(&stage.x) * unit_mm,
+        num_constraints: stage.problem.num_constraints(),
+        degrees_of_freedom: stage.problem.degrees_of_freedom(),
+        solve_time: started.elapsed(),
+    };
+    Ok(Reconstruction { spline, report })
+}
+
+fn status_and_message(stage: &Stage) -> (Status, String) {
+    let r = &stage.report;
+    let worst = r
+        .worst_constraint
+        .map(|i| format!(" (largest at the {})", stage.problem.kind(i)))
+        .unwrap_or_default();
+    let counts = {
+        let (m, dof) = (
+            stage.problem.num_constraints(),
+            stage.problem.degrees_of_freedom(),
+        );
+        if m > dof {
+            format!("; {m} equations for {dof} free unknowns: the data over-determine the model, so only data that a PH spline fits exactly can meet them all")
+        } else {
+            String::new()
+        }
+    };
+    match r.termination {
+        Termination::Converged => (Status::Converged, String::new()),
+        Termination::Infeasible => (
+            Status::Infeasible,
+            format!(
+                "the exact constraints cannot all be met: violation {:.3e} (scaled){worst}{counts}",
+                r.max_constraint_violation
+            ),
+        ),
+        Termination::IterationLimit => (
+            Status::NotConverged,
+            format!("iteration limit {} reached, violation {:.3e} (scaled){worst}{counts}", r.iterations, r.max_constraint_violation),
+        ),
+        Termination::LineSearchFailed => (
+            Status::NotConverged,
+            format!("line search failed after {} iterations, violation {:.3e} (scaled){worst}{counts}", r.iterations, r.max_constraint_violation),
+        ),
+        _ => (
+            Status::NotConverged,
+            format!("numerical failure after {} iterations (the KKT system could not be factored){worst}", r.iterations),
+        ),
+    }
+}
+
+fn max_constraint_residual_mm(spline: &PhSpline, m: &Measurements) -> f64 {
+    let actual = spline.segment_lengths_mm();
+    let lengths = actual
+        .iter()
+        .zip(m.segment_lengths_mm())
+        .map(|(l, target)| (l - target).abs());
+    let positions = m
+        .seen_knots()
+        .map(|k| (spline.knot_position_mm(k) - m.position_mm(k).expect("seen")).norm());
+    lengths.chain(positions).fold(0.0, f64::max)
+}
+
+fn max_tangent_residual_deg(spline: &PhSpline, m: &Measurements) -> f64 {
+    m.tangent_knots()
+        .map(|k| {
+            let measured = m.tangent(k).expect("measured");
+            let cos = spline.knot_tangent(k).dot(&measured).clamp(-1.0, 1.0);
+            // atan2 form: accurate for tiny angles, unlike acos.
+            let sin = spline.knot_tangent(k).cross(&measured).norm();
+            sin.atan2(cos).to_degrees()
+        })
+        .fold(0.0, f64::max)
+}
