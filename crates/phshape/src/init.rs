@@ -39,6 +39,58 @@ fn scaled_preimage(direction: &Vector3<f64>, length: f64) -> Pair {
     (a * s, b * s)
 }
 
+/// Knot tangents estimated from seen knot positions, for a curved start of position-only
+/// problems (a start with straight segments is a degenerate point of the constraints: there
+/// the length and the chord have the same gradient, and Newton steps blow up).
+///
+/// At a seen knot `B` between seen neighbours `A` and `C` the estimate is the tangent at `B`
+/// of the circle through the three, `t_B ~ u/|u|^2 + v/|v|^2` with `u = B - A`, `v = C - B`;
+/// at the first and last seen knots it is the same circle's tangent there, `t_B` reflected
+/// about the chord. With only two seen knots the chord direction is returned for both.
+/// Coincident knots give no estimate.
+pub(crate) fn tangents_from_positions(
+    points: &[(usize, Vector3<f64>)],
+) -> Vec<(usize, Vector3<f64>)> {
+    let reflect = |t: Vector3<f64>, chord: Vector3<f64>| {
+        let c = chord.normalize();
+        c * (2.0 * t.dot(&c)) - t
+    };
+    let mut out = Vec::with_capacity(points.len());
+    if points.len() < 2 {
+        return out;
+    }
+    if points.len() == 2 {
+        if let Some(d) = (points[1].1 - points[0].1).try_normalize(1e-12) {
+            out.push((points[0].0, d));
+            out.push((points[1].0, d));
+        }
+        return out;
+    }
+    let circle_tangent = |j: usize| -> Option<Vector3<f64>> {
+        let u = points[j].1 - points[j - 1].1;
+        let v = points[j + 1].1 - points[j].1;
+        let (uu, vv) = (u.norm_squared(), v.norm_squared());
+        if uu == 0.0 || vv == 0.0 {
+            return None;
+        }
+        (u / uu + v / vv).try_normalize(1e-300)
+    };
+    let last = points.len() - 1;
+    for j in 0..=last {
+        let estimate = match j {
+            0 => circle_tangent(1).map(|t| reflect(t, points[1].1 - points[0].1)),
+            j if j == last => {
+                circle_tangent(last - 1).map(|t| reflect(t, points[last].1 - points[last - 1].1))
+            }
+            j => circle_tangent(j),
+        };
+        if let Some(t) = estimate {
+            out.push((points[j].0, t));
+        }
+    }
+    out
+}
+
 /// The best available direction estimate of each segment (see the module docs).
 fn segment_directions(m: &Measurements, selection: Selection) -> Vec<Vector3<f64>> {
     let n = m.num_segments();

@@ -6,8 +6,12 @@ use nalgebra::Vector3;
 
 /// Validated input of a reconstruction. Knots are indexed `0..=N` from the base.
 ///
-/// Knot 0 (the base) is the anchor: its position is always known (the origin unless
-/// [`Measurements::with_base_position`] says otherwise). Tangents are stored as unit vectors.
+/// The curve always starts at the *anchor*, the base position (the origin unless
+/// [`Measurements::with_base_position`] says otherwise). Displacement constraints join
+/// consecutive *seen* knots; the base counts as seen only when its position was given with
+/// [`Measurements::with_position`]`(0, ..)`, so that the paper's cases keep their meaning
+/// (P23 constrains segment 2 only; P123 segments 1 and 2). Tangents are stored as unit
+/// vectors.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Measurements {
     segment_lengths_mm: Vec<f64>,
@@ -50,7 +54,8 @@ impl Measurements {
     }
 
     /// From per-knot lists (`N + 1` entries each, `None` for unseen). The base's entry in
-    /// `positions_mm`, if any, anchors the curve; otherwise the base is at the origin.
+    /// `positions_mm`, if any, is the anchor and counts as seen; otherwise the anchor is the
+    /// origin.
     pub fn from_knots(
         segment_lengths_mm: Vec<f64>,
         positions_mm: &[Option<Vector3<f64>>],
@@ -94,20 +99,24 @@ impl Measurements {
         }
     }
 
-    /// Sets the base anchor (knot 0's position).
-    pub fn with_base_position(self, position_mm: Vector3<f64>) -> Result<Self, Error> {
-        self.with_position(0, position_mm)
+    /// Sets the anchor (where the curve starts) without marking the base as seen.
+    pub fn with_base_position(mut self, position_mm: Vector3<f64>) -> Result<Self, Error> {
+        check_finite_position(0, &position_mm)?;
+        self.base_position_mm = position_mm;
+        if self.positions_mm[0].is_some() {
+            self.positions_mm[0] = Some(position_mm);
+        }
+        Ok(self)
     }
 
-    /// Records the measured position of `knot`; for knot 0 this moves the anchor.
+    /// Records the measured position of `knot`; for knot 0 this is also the anchor.
     pub fn with_position(mut self, knot: usize, position_mm: Vector3<f64>) -> Result<Self, Error> {
         self.check_knot(knot)?;
         check_finite_position(knot, &position_mm)?;
         if knot == 0 {
             self.base_position_mm = position_mm;
-        } else {
-            self.positions_mm[knot] = Some(position_mm);
         }
+        self.positions_mm[knot] = Some(position_mm);
         Ok(self)
     }
 
@@ -126,12 +135,10 @@ impl Measurements {
         Ok(self)
     }
 
-    /// Forgets the measured position of `knot` (the base anchor stays).
+    /// Forgets the measured position of `knot` (the anchor stays).
     pub fn without_position(mut self, knot: usize) -> Result<Self, Error> {
         self.check_knot(knot)?;
-        if knot > 0 {
-            self.positions_mm[knot] = None;
-        }
+        self.positions_mm[knot] = None;
         Ok(self)
     }
 
@@ -167,13 +174,9 @@ impl Measurements {
         self.base_position_mm
     }
 
-    /// Measured position of `knot` (knot 0: the anchor, always known), mm.
+    /// Measured position of a seen `knot`, mm.
     pub fn position_mm(&self, knot: usize) -> Option<Vector3<f64>> {
-        if knot == 0 {
-            Some(self.base_position_mm)
-        } else {
-            self.positions_mm.get(knot).copied().flatten()
-        }
+        self.positions_mm.get(knot).copied().flatten()
     }
 
     /// Measured unit tangent of `knot`.
@@ -181,9 +184,9 @@ impl Measurements {
         self.tangents.get(knot).copied().flatten()
     }
 
-    /// Knots with a measured position other than the base, ascending.
+    /// Seen knots (with a measured position), ascending.
     pub fn seen_knots(&self) -> impl Iterator<Item = usize> + '_ {
-        (1..self.num_knots()).filter(|&k| self.positions_mm[k].is_some())
+        (0..self.num_knots()).filter(|&k| self.positions_mm[k].is_some())
     }
 
     /// Knots with a measured tangent, ascending.

@@ -98,8 +98,9 @@ impl ReconstructionProblem {
                 Mode::Planar => 2,
                 Mode::Spatial => 3,
             };
-            let mut from = 0;
-            for to in measurements.seen_knots() {
+            let seen: Vec<usize> = measurements.seen_knots().collect();
+            for pair in seen.windows(2) {
+                let (from, to) = (pair[0], pair[1]);
                 let chord = (measurements.position_mm(to).expect("seen")
                     - measurements.position_mm(from).expect("seen"))
                     / unit_mm;
@@ -109,7 +110,6 @@ impl ReconstructionProblem {
                     constraints.push(form);
                     kinds.push(ConstraintKind::Displacement { from, to, axis });
                 }
-                from = to;
             }
         }
         if selection.tangents {

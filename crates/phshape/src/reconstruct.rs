@@ -2,11 +2,13 @@
 //! result checked against every measurement it used.
 
 use crate::error::Error;
-use crate::init::initial_guess;
+use crate::init::{self, initial_guess};
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
 use crate::problem::{ReconstructionProblem, Selection};
-use crate::solver::{self, Problem, SolverOptions, SolverReport, SolverWorkspace, Termination};
+use crate::solver::{
+    self, IterationRecord, Problem, SolverOptions, SolverReport, SolverWorkspace, Termination,
+};
 use crate::spline::PhSpline;
 use std::time::{Duration, Instant};
 
@@ -74,7 +76,7 @@ pub struct Report {
     pub mode: Mode,
     /// Newton iterations over all stages.
     pub iterations: usize,
-    /// Largest `|L_i - l_i|` and `|p_k - measured p_k|` over the used constraints, mm.
+    /// Largest `|L_i - l_i|` and displacement error between consecutive seen knots, mm.
     pub max_constraint_residual_mm: f64,
     /// Largest angle between a measured tangent and the curve's, degrees (0 without tangents).
     pub max_tangent_residual_deg: f64,
@@ -86,6 +88,8 @@ pub struct Report {
     pub degrees_of_freedom: usize,
     /// Wall time of the whole reconstruction (assembly, start, solve, checks).
     pub solve_time: Duration,
+    /// Every Newton iteration of every stage, when `options.solver.record_history` is set.
+    pub history: Vec<IterationRecord>,
 }
 
 impl std::fmt::Display for Report {
@@ -121,6 +125,22 @@ pub struct Reconstruction {
 /// Tolerance on `z` for the automatic planar test, relative to the backbone length.
 const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-9;
 
+/// Scalar equations of the exact problem in `mode`, and the free unknowns.
+fn equation_count(m: &Measurements, mode: Mode) -> (usize, usize) {
+    let n = m.num_segments();
+    let (axes, tangent_parts, free) = match mode {
+        Mode::Planar => (2, 1, 2 * n + 4),
+        Mode::Spatial => (3, 2, 4 * n + 7),
+    };
+    let pairs = m.seen_knots().count().saturating_sub(1);
+    let tangents = m.tangent_knots().count();
+    (n + axes * pairs + tangent_parts * tangents, free)
+}
+
+/// The model for `choice`. `Auto` takes the planar model for data in the x-y plane unless
+/// that over-determines it while the spatial one is not (the planar model has `2N + 4`
+/// unknowns: with more than four segments it cannot meet every knot position and length at
+/// once, and the spatial model then finds the exact shape, leaving the plane if it must).
 fn choose_mode(m: &Measurements, choice: ModeChoice) -> Result<Mode, Error> {
     let tolerance_mm = PLANAR_RELATIVE_TOLERANCE * m.total_length_mm();
     match choice {
@@ -129,19 +149,29 @@ fn choose_mode(m: &Measurements, choice: ModeChoice) -> Result<Mode, Error> {
             Some(err) => Err(err),
             None => Ok(Mode::Planar),
         },
-        ModeChoice::Auto => Ok(if m.is_planar(tolerance_mm) {
-            Mode::Planar
-        } else {
-            Mode::Spatial
-        }),
+        ModeChoice::Auto => {
+            if !m.is_planar(tolerance_mm) {
+                return Ok(Mode::Spatial);
+            }
+            let (planar_equations, planar_free) = equation_count(m, Mode::Planar);
+            let (spatial_equations, spatial_free) = equation_count(m, Mode::Spatial);
+            Ok(
+                if planar_equations > planar_free && spatial_equations <= spatial_free {
+                    Mode::Spatial
+                } else {
+                    Mode::Planar
+                },
+            )
+        }
     }
 }
 
 /// With exact constraints, a chord longer than the backbone between two consecutive seen
 /// knots has no solution.
 fn check_chords(m: &Measurements) -> Result<(), Error> {
-    let mut from = 0;
-    for to in m.seen_knots() {
+    let seen: Vec<usize> = m.seen_knots().collect();
+    for pair in seen.windows(2) {
+        let (from, to) = (pair[0], pair[1]);
         let chord_mm =
             (m.position_mm(to).expect("seen") - m.position_mm(from).expect("seen")).norm();
         let length_mm: f64 = m.segment_lengths_mm()[from..to].iter().sum();
@@ -153,13 +183,13 @@ fn check_chords(m: &Measurements) -> Result<(), Error> {
                 length_mm,
             });
         }
-        from = to;
     }
     Ok(())
 }
 
 struct Stage {
     report: SolverReport,
+    history: Vec<IterationRecord>,
     x: Vec<f64>,
     problem: ReconstructionProblem,
 }
@@ -177,6 +207,7 @@ fn run_stage(
     let report = solver::solve(&problem, start, options, &mut workspace);
     Stage {
         report,
+        history: workspace.history().to_vec(),
         x: workspace.solution().to_vec(),
         problem,
     }
@@ -205,7 +236,7 @@ pub fn reconstruct(
         num_segments: m.num_segments(),
     };
     let unit_mm = m.total_length_mm() / m.num_segments() as f64;
-    let has_positions = m.seen_knots().next().is_some();
+    let has_positions = m.seen_knots().nth(1).is_some();
     let has_tangents = m.tangent_knots().next().is_some();
     let full = Selection {
         positions: has_positions,
@@ -213,24 +244,55 @@ pub fn reconstruct(
     };
 
     let mut iterations = 0;
-    let start = if has_positions && has_tangents {
-        let tangents_only = Selection {
-            positions: false,
-            tangents: true,
-        };
-        let guess = initial_guess(layout, m, unit_mm, tangents_only);
-        let stage = run_stage(layout, m, unit_mm, tangents_only, &guess, &options.solver);
-        iterations += stage.report.iterations;
-        if stage.report.termination == Termination::Converged {
-            stage.x
-        } else {
-            initial_guess(layout, m, unit_mm, full)
+    let mut history = Vec::new();
+    // A curved start: the tangent-only solution for the measured tangents, or for tangents
+    // estimated from the seen knots when there are none.
+    let tangents_only = Selection {
+        positions: false,
+        tangents: true,
+    };
+    let tangent_source = if has_tangents {
+        Some(m.clone())
+    } else if has_positions {
+        let seen: Vec<(usize, nalgebra::Vector3<f64>)> = m
+            .seen_knots()
+            .map(|k| (k, m.position_mm(k).expect("seen")))
+            .collect();
+        let estimated = init::tangents_from_positions(&seen);
+        let mut with_estimates = m.clone();
+        for (k, t) in estimated {
+            with_estimates = with_estimates.with_tangent(k, t)?;
         }
+        Some(with_estimates)
     } else {
-        initial_guess(layout, m, unit_mm, full)
+        None
+    };
+    let start = match tangent_source {
+        Some(source)
+            if has_positions || source.tangent_knots().next().is_some() && has_positions =>
+        {
+            let guess = initial_guess(layout, &source, unit_mm, tangents_only);
+            let stage = run_stage(
+                layout,
+                &source,
+                unit_mm,
+                tangents_only,
+                &guess,
+                &options.solver,
+            );
+            iterations += stage.report.iterations;
+            history.extend(stage.history);
+            if stage.report.termination == Termination::Converged {
+                stage.x
+            } else {
+                initial_guess(layout, m, unit_mm, full)
+            }
+        }
+        _ => initial_guess(layout, m, unit_mm, full),
     };
     let stage = run_stage(layout, m, unit_mm, full, &start, &options.solver);
     iterations += stage.report.iterations;
+    history.extend_from_slice(&stage.history);
 
     let (a, b) = layout.coefficients(&stage.x, unit_mm.sqrt());
     let spline = PhSpline::from_coefficients(a, b, m.base_position_mm());
@@ -246,6 +308,7 @@ pub fn reconstruct(
         num_constraints: stage.problem.num_constraints(),
         degrees_of_freedom: stage.problem.degrees_of_freedom(),
         solve_time: started.elapsed(),
+        history,
     };
     Ok(Reconstruction { spline, report })
 }
@@ -280,10 +343,6 @@ fn status_and_message(stage: &Stage) -> (Status, String) {
             Status::NotConverged,
             format!("iteration limit {} reached, violation {:.3e} (scaled){worst}{counts}", r.iterations, r.max_constraint_violation),
         ),
-        Termination::LineSearchFailed => (
-            Status::NotConverged,
-            format!("line search failed after {} iterations, violation {:.3e} (scaled){worst}{counts}", r.iterations, r.max_constraint_violation),
-        ),
         _ => (
             Status::NotConverged,
             format!("numerical failure after {} iterations (the KKT system could not be factored){worst}", r.iterations),
@@ -297,10 +356,14 @@ fn max_constraint_residual_mm(spline: &PhSpline, m: &Measurements) -> f64 {
         .iter()
         .zip(m.segment_lengths_mm())
         .map(|(l, target)| (l - target).abs());
-    let positions = m
-        .seen_knots()
-        .map(|k| (spline.knot_position_mm(k) - m.position_mm(k).expect("seen")).norm());
-    lengths.chain(positions).fold(0.0, f64::max)
+    let seen: Vec<usize> = m.seen_knots().collect();
+    let displacements = seen.windows(2).map(|pair| {
+        let (from, to) = (pair[0], pair[1]);
+        let measured = m.position_mm(to).expect("seen") - m.position_mm(from).expect("seen");
+        let actual = spline.knot_position_mm(to) - spline.knot_position_mm(from);
+        (actual - measured).norm()
+    });
+    lengths.chain(displacements).fold(0.0, f64::max)
 }
 
 fn max_tangent_residual_deg(spline: &PhSpline, m: &Measurements) -> f64 {

@@ -136,23 +136,24 @@ pub fn measurements(pose: &PoseFile, settings: &Settings) -> anyhow::Result<Meas
             anyhow::bail!("{flag}: knot {k} does not exist (this pose has knots 1 to {num_knots})");
         }
     }
-    let mut positions = pose.positions()?;
-    let mut tangents = pose.tangents()?;
-    for (k, p) in positions.iter_mut().enumerate().skip(1) {
-        if !settings.positions.contains(k) {
-            *p = None;
+    let positions = pose.positions()?;
+    let tangents = pose.tangents()?;
+    let mut m = Measurements::new(pose.segment_lengths.clone())?;
+    // The base's position anchors the curve whether or not it is listed.
+    if let Some(base) = positions[0] {
+        m = m.with_base_position(base)?;
+    }
+    for (k, p) in positions.iter().enumerate() {
+        if let (Some(p), true) = (p, settings.positions.contains(k)) {
+            m = m.with_position(k, *p)?;
         }
     }
-    for (k, t) in tangents.iter_mut().enumerate() {
-        if !settings.tangents.contains(k) {
-            *t = None;
+    for (k, t) in tangents.iter().enumerate() {
+        if let (Some(t), true) = (t, settings.tangents.contains(k)) {
+            m = m.with_tangent(k, *t)?;
         }
     }
-    Ok(Measurements::from_knots(
-        pose.segment_lengths.clone(),
-        &positions,
-        &tangents,
-    )?)
+    Ok(m)
 }
 
 /// Reconstructs one pose given as JSON text. Never fails: bad input is an `invalid_input`

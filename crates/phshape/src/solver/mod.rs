@@ -1,30 +1,23 @@
-//! Equality-constrained nonlinear optimization by Newton/SQP on the KKT system.
+//! Equality-constrained nonlinear optimization with exact second derivatives.
 //!
 //! This module knows nothing about curves: it minimizes a smooth `f(x)` subject to
 //! `c(x) = 0` for any [`Problem`] that supplies exact first and second derivatives, with
 //! optional *gauge rows*: continuous symmetries of the problem (directions along which
-//! neither `f` nor `c` change) along which the step is held fixed so the KKT matrix stays
+//! neither `f` nor `c` change) that must be held fixed for the Newton systems to be
 //! nonsingular (method note, section 3.2).
 //!
-//! The step solves
-//!
-//! ```text
-//! [ W + dw I   J^T     G^T ] [ d      ]   [ -grad f ]
-//! [ J         -dc I    0   ] [ lambda ] = [ -c      ]
-//! [ G          0       0   ] [ mu     ]   [  0      ]
-//! ```
-//!
-//! with `W` the Hessian of the Lagrangian, `G` the gauge rows, `dw >= 0` an inertia-free
-//! curvature regularization (the tangential part `u` of the step must have
-//! `u^T (W + dw I) u >= kappa |u|^2`) and `dc >= 0` a regularization used only when `J` is
-//! rank deficient. Globalization: a backtracking line search on the exact l1 merit function
-//! `f + nu |c|_1` with a second-order correction against the Maratos effect (Nocedal and
-//! Wright, Algorithm 18.3).
+//! The method is a Byrd-Omojokun trust-region SQP: see [`trust_region`](self) for the
+//! normal and tangential steps. It needs no positive-definite Hessian (negative curvature is
+//! followed to the trust-region boundary), copes with rank-deficient and over-determined
+//! Jacobians (the normal step is a regularized minimum-norm least-squares step: a nearly
+//! straight segment makes its length and chord rows almost equal), and takes full Newton-KKT
+//! steps near a regular solution, so the final convergence is quadratic. A violation that
+//! stops falling at a stationary point of `|c|^2` is reported as
+//! [`Termination::Infeasible`].
 
-mod kkt;
-mod sqp;
+mod trust_region;
 
-pub use sqp::{solve, SolverWorkspace};
+pub use trust_region::{solve, SolverWorkspace};
 
 use nalgebra::DMatrix;
 
@@ -62,14 +55,40 @@ pub struct SolverOptions {
     pub constraint_tolerance: f64,
     /// ... and `|grad f + J^T lambda|_inf <= optimality_tolerance * max(1, |grad f|_inf)`.
     pub optimality_tolerance: f64,
+    /// Keep one [`IterationRecord`] per iteration in the workspace (for diagnostics).
+    pub record_history: bool,
+}
+
+/// One iteration of a solve, kept when [`SolverOptions::record_history`] is set.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IterationRecord {
+    /// `f` at the iterate.
+    pub objective: f64,
+    /// `|c|_inf` at the iterate.
+    pub violation: f64,
+    /// `|grad f + J^T lambda|_inf` at the iterate.
+    pub optimality: f64,
+    /// Trust radius after the step.
+    pub radius: f64,
+    /// Merit penalty `nu`.
+    pub penalty: f64,
+    /// `|d|_2` of the trial step.
+    pub step_norm: f64,
+    /// Actual over predicted merit reduction.
+    pub ratio: f64,
+    /// Whether the step was taken.
+    pub accepted: bool,
+    /// Whether the second-order correction was used.
+    pub second_order_correction: bool,
 }
 
 impl Default for SolverOptions {
     fn default() -> Self {
         Self {
-            max_iterations: 200,
+            max_iterations: 500,
             constraint_tolerance: 1e-12,
             optimality_tolerance: 1e-9,
+            record_history: false,
         }
     }
 }
@@ -85,8 +104,6 @@ pub enum Termination {
     Infeasible,
     /// The iteration cap was reached.
     IterationLimit,
-    /// The line search found no acceptable step.
-    LineSearchFailed,
     /// The KKT system could not be factored even with regularization, or a value was not finite.
     NumericalFailure,
 }
