@@ -198,3 +198,56 @@ pub(crate) fn initial_guess(
     layout.set_coefficient(&mut x, n + 1, last.0, last.1);
     x
 }
+
+/// SplitMix64: a tiny deterministic generator for reproducible restarts.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_unit(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        // Uniform in [-1, 1).
+        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+/// Further starts around `start` for when it does not lead to a solution (method note,
+/// section 3.6: the constraints have several solution branches, and the smooth one may not
+/// reach the data). First the sign branches of the two end coefficient pairs, which the
+/// constraints leave freest (flipping `(a_0, b_0)` gives a knot speed near zero at the base),
+/// then deterministic random perturbations of growing size. The order is fixed, so results
+/// are reproducible.
+pub(crate) fn alternative_starts(layout: Layout, start: &[f64], count: usize) -> Vec<Vec<f64>> {
+    let block = layout.mode.block_size();
+    let last = layout.num_coefficients() - 1;
+    let flip = |x: &mut Vec<f64>, k: usize| {
+        for v in &mut x[k * block..(k + 1) * block] {
+            *v = -*v;
+        }
+    };
+    let mut starts = Vec::with_capacity(count);
+    for flips in [&[0][..], &[last], &[0, last]] {
+        let mut x = start.to_vec();
+        for &k in flips {
+            flip(&mut x, k);
+        }
+        starts.push(x);
+    }
+    let rms = (start.iter().map(|v| v * v).sum::<f64>() / start.len() as f64).sqrt();
+    let mut rng = SplitMix64(0x5EED_0F_5A_FE);
+    let mut amplitude = 0.2 * rms;
+    while starts.len() < count {
+        starts.push(
+            start
+                .iter()
+                .map(|v| v + amplitude * rng.next_unit())
+                .collect(),
+        );
+        amplitude *= 1.5;
+    }
+    starts.truncate(count);
+    starts
+}

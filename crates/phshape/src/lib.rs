@@ -18,10 +18,12 @@
 //! use nalgebra::Vector3;
 //! use phshape::{reconstruct, Measurements, ReconstructOptions, Status};
 //!
-//! // Two 100 mm segments; markers at the middle knot and the tip of a quarter circle.
+//! // Two 100 mm segments; markers at the base, the middle knot and the tip of a quarter
+//! // circle.
 //! let r = 200.0 / std::f64::consts::FRAC_PI_2;
 //! let on_arc = |s: f64| Vector3::new(r * (s / r).sin(), r * (1.0 - (s / r).cos()), 0.0);
 //! let measurements = Measurements::new(vec![100.0, 100.0])?
+//!     .with_position(0, on_arc(0.0))?
 //!     .with_position(1, on_arc(100.0))?
 //!     .with_position(2, on_arc(200.0))?;
 //! let shape = reconstruct(&measurements, &ReconstructOptions::default())?;

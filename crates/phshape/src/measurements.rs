@@ -291,10 +291,16 @@ mod tests {
             .with_base_position(Vector3::new(1.0, 2.0, 3.0))
             .unwrap();
         assert_eq!(m.tangent(1), Some(Vector3::y()));
-        assert_eq!(m.position_mm(0), Some(Vector3::new(1.0, 2.0, 3.0)));
+        assert_eq!(m.base_position_mm(), Vector3::new(1.0, 2.0, 3.0));
         assert_eq!(
-            m.without_position(0).unwrap().position_mm(0),
-            Some(Vector3::new(1.0, 2.0, 3.0))
+            m.position_mm(0),
+            None,
+            "an anchor alone is not a seen marker"
         );
+        let seen = m.with_position(0, Vector3::new(0.0, 1.0, 0.0)).unwrap();
+        assert_eq!(seen.seen_knots().collect::<Vec<_>>(), vec![0]);
+        let unseen = seen.without_position(0).unwrap();
+        assert_eq!(unseen.base_position_mm(), Vector3::new(0.0, 1.0, 0.0));
+        assert_eq!(unseen.seen_knots().count(), 0);
     }
 }

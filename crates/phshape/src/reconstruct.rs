@@ -122,6 +122,13 @@ pub struct Reconstruction {
     pub report: Report,
 }
 
+/// Alternative starts tried when the smooth start does not converge.
+const RESTARTS: usize = 8;
+/// Alternative starts tried at least, once one has converged, to compare energies.
+const MIN_RESTARTS_AFTER_SUCCESS: usize = 4;
+/// Iteration cap of each alternative start.
+const RESTART_ITERATIONS: usize = 150;
+
 /// Tolerance on `z` for the automatic planar test, relative to the backbone length.
 const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-9;
 
@@ -267,10 +274,8 @@ pub fn reconstruct(
     } else {
         None
     };
-    let start = match tangent_source {
-        Some(source)
-            if has_positions || source.tangent_knots().next().is_some() && has_positions =>
-        {
+    let smooth_start = match tangent_source {
+        Some(source) if has_positions => {
             let guess = initial_guess(layout, &source, unit_mm, tangents_only);
             let stage = run_stage(
                 layout,
@@ -290,9 +295,41 @@ pub fn reconstruct(
         }
         _ => initial_guess(layout, m, unit_mm, full),
     };
-    let stage = run_stage(layout, m, unit_mm, full, &start, &options.solver);
+    let problem = ReconstructionProblem::exact(layout, m, unit_mm, full);
+    let over_determined = problem.num_constraints() > problem.degrees_of_freedom();
+    let mut stage = run_stage(layout, m, unit_mm, full, &smooth_start, &options.solver);
     iterations += stage.report.iterations;
     history.extend_from_slice(&stage.history);
+    if stage.report.termination != Termination::Converged && !over_determined {
+        // The smooth branch did not reach the data: try the other branches and keep the
+        // converged solution of least energy.
+        let restart_options = SolverOptions {
+            max_iterations: options.solver.max_iterations.min(RESTART_ITERATIONS),
+            ..options.solver.clone()
+        };
+        let mut best: Option<Stage> = None;
+        for (attempt, start) in init::alternative_starts(layout, &smooth_start, RESTARTS)
+            .iter()
+            .enumerate()
+        {
+            let trial = run_stage(layout, m, unit_mm, full, start, &restart_options);
+            iterations += trial.report.iterations;
+            history.extend_from_slice(&trial.history);
+            if trial.report.termination == Termination::Converged
+                && best
+                    .as_ref()
+                    .is_none_or(|b| trial.report.objective < b.report.objective)
+            {
+                best = Some(trial);
+            }
+            if best.is_some() && attempt + 1 >= MIN_RESTARTS_AFTER_SUCCESS {
+                break;
+            }
+        }
+        if let Some(best) = best {
+            stage = best;
+        }
+    }
 
     let (a, b) = layout.coefficients(&stage.x, unit_mm.sqrt());
     let spline = PhSpline::from_coefficients(a, b, m.base_position_mm());
@@ -317,35 +354,41 @@ fn status_and_message(stage: &Stage) -> (Status, String) {
     let r = &stage.report;
     let worst = r
         .worst_constraint
-        .map(|i| format!(" (largest at the {})", stage.problem.kind(i)))
+        .map(|i| format!(", largest at the {}", stage.problem.kind(i)))
         .unwrap_or_default();
-    let counts = {
-        let (m, dof) = (
-            stage.problem.num_constraints(),
-            stage.problem.degrees_of_freedom(),
+    let (m, dof) = (
+        stage.problem.num_constraints(),
+        stage.problem.degrees_of_freedom(),
+    );
+    let violation = format!(
+        "constraint violation {:.3e} (in units of the mean segment length){worst}",
+        r.max_constraint_violation
+    );
+    if r.termination == Termination::Converged {
+        return (Status::Converged, String::new());
+    }
+    if m > dof {
+        return (
+            Status::Infeasible,
+            format!("{m} exact equations for {dof} free unknowns: the data over-determine the model and are not met exactly ({violation}); use fewer sensors or the noise-aware estimator"),
         );
-        if m > dof {
-            format!("; {m} equations for {dof} free unknowns: the data over-determine the model, so only data that a PH spline fits exactly can meet them all")
-        } else {
-            String::new()
-        }
-    };
+    }
     match r.termination {
-        Termination::Converged => (Status::Converged, String::new()),
         Termination::Infeasible => (
             Status::Infeasible,
-            format!(
-                "the exact constraints cannot all be met: violation {:.3e} (scaled){worst}{counts}",
-                r.max_constraint_violation
-            ),
+            format!("the exact constraints cannot all be met: the violation stopped falling at a stationary point ({violation})"),
         ),
         Termination::IterationLimit => (
             Status::NotConverged,
-            format!("iteration limit {} reached, violation {:.3e} (scaled){worst}{counts}", r.iterations, r.max_constraint_violation),
+            format!("iteration limit reached after {} iterations ({violation})", r.iterations),
+        ),
+        Termination::Stalled => (
+            Status::NotConverged,
+            format!("no further progress after {} iterations ({violation})", r.iterations),
         ),
         _ => (
             Status::NotConverged,
-            format!("numerical failure after {} iterations (the KKT system could not be factored){worst}", r.iterations),
+            format!("a value became non-finite after {} iterations", r.iterations),
         ),
     }
 }

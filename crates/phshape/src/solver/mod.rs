@@ -104,7 +104,10 @@ pub enum Termination {
     Infeasible,
     /// The iteration cap was reached.
     IterationLimit,
-    /// The KKT system could not be factored even with regularization, or a value was not finite.
+    /// The trust region collapsed: no step improves the merit function, away from a
+    /// stationary point of the violation.
+    Stalled,
+    /// A value became NaN or infinite.
     NumericalFailure,
 }
 

@@ -26,6 +26,11 @@ const ACCEPT_RATIO: f64 = 1e-8;
 const MIN_RADIUS: f64 = 1e-14;
 /// Relative regularization of `A A^T` (rank-deficient constraint Jacobians).
 const PROJECTION_REGULARIZATION: f64 = 1e-13;
+/// `|J^T c| <= this * |J| |c|`: the violation is (nearly) stationary.
+const STATIONARY_VIOLATION: f64 = 1e-3;
+/// How far above the optimality tolerance a feasible point may stop when the trust region
+/// collapses at the floor of floating point (ill-conditioned constraints).
+const FLOOR_FACTOR: f64 = 1e3;
 /// Iterations without a 0.1 % drop of the violation, at a stationary point of the violation,
 /// before an infeasibility verdict.
 const STALL_ITERATIONS: usize = 12;
@@ -340,23 +345,29 @@ pub fn solve<P: Problem>(
         }
         let stationary_violation = {
             let jtc = ws.jacobian.tr_mul(&ws.constraints);
-            jtc.norm() <= 1e-6 * ws.jacobian.norm() * ws.constraints.norm()
+            jtc.norm() <= STATIONARY_VIOLATION * ws.jacobian.norm() * ws.constraints.norm()
         };
-        if violation > options.constraint_tolerance
-            && (iteration - best_violation_iteration >= STALL_ITERATIONS && stationary_violation
-                || radius < MIN_RADIUS * (1.0 + max_abs(&ws.x)))
+        let infeasible = violation > options.constraint_tolerance;
+        if infeasible
+            && stationary_violation
+            && iteration - best_violation_iteration >= STALL_ITERATIONS
         {
-            report.termination = if stationary_violation
-                || iteration - best_violation_iteration >= STALL_ITERATIONS
-            {
-                Termination::Infeasible
-            } else {
-                Termination::NumericalFailure
-            };
+            report.termination = Termination::Infeasible;
             return report;
         }
         if radius < MIN_RADIUS * (1.0 + max_abs(&ws.x)) {
-            report.termination = Termination::NumericalFailure;
+            // No step improves the merit any more.
+            report.termination = if !infeasible
+                && optimality
+                    <= FLOOR_FACTOR * options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
+            {
+                // Feasible and stationary to what floating point resolves here.
+                Termination::Converged
+            } else if infeasible && stationary_violation {
+                Termination::Infeasible
+            } else {
+                Termination::Stalled
+            };
             return report;
         }
         if iteration == options.max_iterations {
