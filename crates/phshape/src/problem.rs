@@ -213,3 +213,124 @@ impl Problem for ReconstructionProblem {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::{check_derivatives, Problem};
+    use nalgebra::Vector3;
+    use rand::{Rng, SeedableRng};
+
+    fn measurements(n: usize, planar: bool, seed: u64) -> Measurements {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let mut z = |rng: &mut rand::rngs::StdRng| {
+            if planar {
+                0.0
+            } else {
+                rng.gen_range(-1.0..1.0)
+            }
+        };
+        let mut m = Measurements::new((0..n).map(|_| rng.gen_range(0.5..2.0)).collect()).unwrap();
+        m = m.with_position(0, Vector3::zeros()).unwrap();
+        for k in 1..=n {
+            if k != 2 {
+                let p = Vector3::new(k as f64, rng.gen_range(-1.0..1.0), z(&mut rng));
+                m = m.with_position(k, p).unwrap();
+            }
+        }
+        for k in 0..=n {
+            let t = Vector3::new(1.0, rng.gen_range(-1.0..1.0), z(&mut rng));
+            m = m.with_tangent(k, t).unwrap();
+        }
+        m
+    }
+
+    #[test]
+    fn analytic_derivatives_match_finite_differences() {
+        for (mode, planar) in [(Mode::Spatial, false), (Mode::Planar, true)] {
+            for n in [1, 3, 5] {
+                let layout = Layout {
+                    mode,
+                    num_segments: n,
+                };
+                let m = measurements(n, planar, 40 + n as u64);
+                let problem = ReconstructionProblem::exact(
+                    layout,
+                    &m,
+                    1.3,
+                    Selection {
+                        positions: true,
+                        tangents: true,
+                    },
+                );
+                let mut rng = rand::rngs::StdRng::seed_from_u64(7 + n as u64);
+                let x: Vec<f64> = (0..problem.num_variables())
+                    .map(|_| rng.gen_range(-2.0..2.0))
+                    .collect();
+                let lambda: Vec<f64> = (0..problem.num_constraints())
+                    .map(|_| rng.gen_range(-2.0..2.0))
+                    .collect();
+                let check = check_derivatives(&problem, &x, &lambda, 1e-5, 1.0);
+                assert!(check.max_error() < 1e-8, "{mode:?} N={n}: {check:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_gauge_leaves_cost_and_constraint_norms_unchanged() {
+        let layout = Layout {
+            mode: Mode::Spatial,
+            num_segments: 4,
+        };
+        let m = measurements(4, false, 3);
+        let problem = ReconstructionProblem::exact(
+            layout,
+            &m,
+            1.0,
+            Selection {
+                positions: true,
+                tangents: true,
+            },
+        );
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let x: Vec<f64> = (0..problem.num_variables())
+            .map(|_| rng.gen_range(-2.0..2.0))
+            .collect();
+        let phase = nalgebra::Complex::from_polar(1.0, 0.7);
+        let mut rotated = x.clone();
+        for k in 0..layout.num_coefficients() {
+            let (a, b) = layout.coefficient(&x, k);
+            layout.set_coefficient(&mut rotated, k, a * phase, b * phase);
+        }
+        assert!((problem.objective(&x) - problem.objective(&rotated)).abs() < 1e-12);
+        let (mut c, mut c_rotated) = (
+            vec![0.0; problem.num_constraints()],
+            vec![0.0; problem.num_constraints()],
+        );
+        problem.constraints(&x, &mut c);
+        problem.constraints(&rotated, &mut c_rotated);
+        // Lengths and displacements are invariant; each tangent pair rotates by the phase.
+        for (i, kind) in problem.kinds.iter().enumerate() {
+            match kind {
+                ConstraintKind::Tangent { part: 0, .. } => {
+                    let before = c[i].hypot(c[i + 1]);
+                    let after = c_rotated[i].hypot(c_rotated[i + 1]);
+                    assert!((before - after).abs() < 1e-12);
+                }
+                ConstraintKind::Tangent { .. } => {}
+                _ => assert!((c[i] - c_rotated[i]).abs() < 1e-12, "{kind}"),
+            }
+        }
+        // The gauge row is not orthogonal to the orbit.
+        let mut rows = DMatrix::zeros(1, problem.num_variables());
+        problem.gauge_rows(&x, &mut rows);
+        let orbit: Vec<f64> = (0..layout.num_coefficients())
+            .flat_map(|k| {
+                let (a, b) = layout.coefficient(&x, k);
+                [-a.im, a.re, -b.im, b.re]
+            })
+            .collect();
+        let dot: f64 = rows.row(0).iter().zip(&orbit).map(|(r, o)| r * o).sum();
+        assert!(dot > 0.1);
+    }
+}

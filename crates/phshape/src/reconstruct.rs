@@ -130,7 +130,7 @@ const MIN_RESTARTS_AFTER_SUCCESS: usize = 4;
 const RESTART_ITERATIONS: usize = 150;
 
 /// Tolerance on `z` for the automatic planar test, relative to the backbone length.
-const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-9;
+const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-12;
 
 /// Scalar equations of the exact problem in `mode`, and the free unknowns.
 fn equation_count(m: &Measurements, mode: Mode) -> (usize, usize) {

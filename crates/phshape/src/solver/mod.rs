@@ -15,8 +15,10 @@
 //! stops falling at a stationary point of `|c|^2` is reported as
 //! [`Termination::Infeasible`].
 
+mod derivative_check;
 mod trust_region;
 
+pub use derivative_check::{check_derivatives, DerivativeCheck};
 pub use trust_region::{solve, SolverWorkspace};
 
 use nalgebra::DMatrix;
