@@ -46,6 +46,9 @@ pub struct Stations {
     pub position: Vec<Vec<f64>>,
 }
 
+/// Ground truth as `(arc length mm, position mm)` stations, sorted by arc length.
+pub type GroundTruth = Vec<(f64, Vector3<f64>)>;
+
 /// A vector of 2 or 3 finite-or-not numbers (finiteness is the library's check).
 pub fn to_vector(values: &[f64], what: &str) -> anyhow::Result<Vector3<f64>> {
     match values {
@@ -106,7 +109,7 @@ impl PoseFile {
     }
 
     /// Ground truth `(arc length, position)` stations, dense centerline preferred.
-    pub fn ground_truth(&self) -> anyhow::Result<Option<Vec<(f64, Vector3<f64>)>>> {
+    pub fn ground_truth(&self) -> anyhow::Result<Option<GroundTruth>> {
         let (key, stations) = match (&self.centerline, &self.stations) {
             (Some(c), _) => ("centerline", c),
             (None, Some(s)) => ("stations", s),

@@ -237,7 +237,7 @@ pub(crate) fn alternative_starts(layout: Layout, start: &[f64], count: usize) ->
         starts.push(x);
     }
     let rms = (start.iter().map(|v| v * v).sum::<f64>() / start.len() as f64).sqrt();
-    let mut rng = SplitMix64(0x5EED_0F_5A_FE);
+    let mut rng = SplitMix64(0x005E_ED0F_5AFE);
     let mut amplitude = 0.2 * rms;
     while starts.len() < count {
         starts.push(

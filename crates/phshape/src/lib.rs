@@ -58,3 +58,8 @@ pub use reconstruct::{
     reconstruct, ModeChoice, ReconstructOptions, Reconstruction, Report, Status,
 };
 pub use spline::{BackbonePoint, PhSpline};
+
+/// The README's examples, compiled and run as doctests.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

@@ -128,7 +128,7 @@ impl Measurements {
             return Err(Error::NonFiniteTangent { knot, tangent: raw });
         }
         let norm = tangent.norm();
-        if !(norm > 1e-12) {
+        if norm.is_nan() || norm <= 1e-12 {
             return Err(Error::ZeroTangent { knot, tangent: raw });
         }
         self.tangents[knot] = Some(tangent / norm);

@@ -223,7 +223,7 @@ mod tests {
 
     fn measurements(n: usize, planar: bool, seed: u64) -> Measurements {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-        let mut z = |rng: &mut rand::rngs::StdRng| {
+        let z = |rng: &mut rand::rngs::StdRng| {
             if planar {
                 0.0
             } else {

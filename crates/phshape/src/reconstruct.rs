@@ -122,6 +122,11 @@ pub struct Reconstruction {
     pub report: Report,
 }
 
+/// An exact solution whose elastic energy exceeds this multiple of the smooth estimate's
+/// is a branch artefact (a loop or cusp). Measured on the public shapes: plausible solutions
+/// stay within 15 times (a position-only S curve, which wiggles to meet its knots), artefacts
+/// are above 10^6 times.
+const BRANCH_ENERGY_FACTOR: f64 = 50.0;
 /// Alternative starts tried when the smooth start does not converge.
 const RESTARTS: usize = 8;
 /// Alternative starts tried at least, once one has converged, to compare energies.
@@ -295,19 +300,37 @@ pub fn reconstruct(
         }
         _ => initial_guess(layout, m, unit_mm, full),
     };
-    let problem = ReconstructionProblem::exact(layout, m, unit_mm, full);
-    let over_determined = problem.num_constraints() > problem.degrees_of_freedom();
+    let spline_of = |x: &[f64]| {
+        let (a, b) = layout.coefficients(x, unit_mm.sqrt());
+        PhSpline::from_coefficients(a, b, m.base_position_mm())
+    };
+    // Branch selection (method note 3.6): an exact solution is accepted only if its elastic
+    // energy integral kappa^2 ds stays within a factor of the smooth estimate's; beyond
+    // that it has a loop or a cusp, an artefact of the Hopf form's sign branches.
+    let reference_energy = spline_of(&smooth_start)
+        .elastic_energy()
+        .max(chord_arc_energy(m))
+        .max(1.0 / (100.0 * m.total_length_mm()));
+    let energy_limit = BRANCH_ENERGY_FACTOR * reference_energy;
+    let plausible = |stage: &Stage| {
+        stage.report.termination == Termination::Converged
+            && spline_of(&stage.x).elastic_energy() <= energy_limit
+    };
+
     let mut stage = run_stage(layout, m, unit_mm, full, &smooth_start, &options.solver);
     iterations += stage.report.iterations;
     history.extend_from_slice(&stage.history);
-    if stage.report.termination != Termination::Converged && !over_determined {
-        // The smooth branch did not reach the data: try the other branches and keep the
-        // converged solution of least energy.
+    let over_determined = stage.problem.num_constraints() > stage.problem.degrees_of_freedom();
+    let mut rejected_branch =
+        stage.report.termination == Termination::Converged && !plausible(&stage);
+    if !plausible(&stage) && !over_determined {
+        // The smooth start did not lead to a plausible solution: try the other branches and
+        // keep the plausible solution of least elastic energy.
         let restart_options = SolverOptions {
             max_iterations: options.solver.max_iterations.min(RESTART_ITERATIONS),
             ..options.solver.clone()
         };
-        let mut best: Option<Stage> = None;
+        let mut best: Option<(f64, Stage)> = None;
         for (attempt, start) in init::alternative_starts(layout, &smooth_start, RESTARTS)
             .iter()
             .enumerate()
@@ -315,25 +338,36 @@ pub fn reconstruct(
             let trial = run_stage(layout, m, unit_mm, full, start, &restart_options);
             iterations += trial.report.iterations;
             history.extend_from_slice(&trial.history);
-            if trial.report.termination == Termination::Converged
-                && best
-                    .as_ref()
-                    .is_none_or(|b| trial.report.objective < b.report.objective)
-            {
-                best = Some(trial);
+            if trial.report.termination == Termination::Converged {
+                let energy = spline_of(&trial.x).elastic_energy();
+                if energy > energy_limit {
+                    rejected_branch = true;
+                } else if best.as_ref().is_none_or(|(e, _)| energy < *e) {
+                    best = Some((energy, trial));
+                }
             }
             if best.is_some() && attempt + 1 >= MIN_RESTARTS_AFTER_SUCCESS {
                 break;
             }
         }
-        if let Some(best) = best {
+        if let Some((_, best)) = best {
             stage = best;
+            rejected_branch = false;
         }
     }
+    if rejected_branch && !plausible(&stage) {
+        // Only implausible exact solutions: report the smooth estimate as infeasible.
+        stage.x.clone_from(&smooth_start);
+        stage.report.termination = Termination::Infeasible;
+    }
 
-    let (a, b) = layout.coefficients(&stage.x, unit_mm.sqrt());
-    let spline = PhSpline::from_coefficients(a, b, m.base_position_mm());
-    let (status, message) = status_and_message(&stage);
+    let spline = spline_of(&stage.x);
+    let (status, mut message) = status_and_message(&stage);
+    if rejected_branch && status != Status::Converged {
+        message = format!(
+            "the exact constraints are met only by shapes with a loop or cusp (elastic energy over {BRANCH_ENERGY_FACTOR} times the smooth estimate's); the smooth estimate is returned"
+        );
+    }
     let report = Report {
         status,
         message,
@@ -391,6 +425,34 @@ fn status_and_message(stage: &Stage) -> (Status, String) {
             format!("a value became non-finite after {} iterations", r.iterations),
         ),
     }
+}
+
+/// The bending the seen chords demand at least: between consecutive seen knots a circular
+/// arc of the backbone's length with the measured chord, `integral kappa^2 ds = kappa^2 L`
+/// with `chord / L = sin(kappa L / 2) / (kappa L / 2)`.
+fn chord_arc_energy(m: &Measurements) -> f64 {
+    let seen: Vec<usize> = m.seen_knots().collect();
+    seen.windows(2)
+        .map(|pair| {
+            let (from, to) = (pair[0], pair[1]);
+            let length: f64 = m.segment_lengths_mm()[from..to].iter().sum();
+            let chord =
+                (m.position_mm(to).expect("seen") - m.position_mm(from).expect("seen")).norm();
+            let ratio = (chord / length).clamp(0.0, 1.0);
+            // Solve sin(h)/h = ratio for the half angle h in [0, pi] by bisection.
+            let (mut lo, mut hi) = (0.0f64, std::f64::consts::PI);
+            for _ in 0..60 {
+                let h = 0.5 * (lo + hi);
+                if h.sin() / h > ratio {
+                    lo = h;
+                } else {
+                    hi = h;
+                }
+            }
+            let half_angle = 0.5 * (lo + hi);
+            4.0 * half_angle * half_angle / length
+        })
+        .sum()
 }
 
 fn max_constraint_residual_mm(spline: &PhSpline, m: &Measurements) -> f64 {

@@ -173,6 +173,21 @@ impl PhSpline {
         }
     }
 
+    /// The elastic bending energy of the curve itself, `integral kappa^2 ds` (1/mm), by
+    /// 16-point Gauss-Legendre quadrature per segment in the parameter
+    /// (`ds = sigma dt`; the integrand is rational, so this is accurate, not exact).
+    pub fn elastic_energy(&self) -> f64 {
+        let rule = crate::quadrature::GaussLegendre::new(16);
+        self.segments
+            .iter()
+            .map(|segment| {
+                rule.integrate(0.0, 1.0, |t| {
+                    segment.curvature(t).powi(2) * segment.speed(t)
+                })
+            })
+            .sum()
+    }
+
     /// `count` points uniform in arc length from the base to the tip (both included; a single
     /// point is the base).
     pub fn sample_uniform(&self, count: usize) -> Vec<BackbonePoint> {
@@ -212,6 +227,18 @@ mod tests {
             assert!((left.hodograph(1.0) - right.hodograph(0.0)).norm() < 1e-12);
             assert!((left.second_derivative(1.0) - right.second_derivative(0.0)).norm() < 1e-11);
         }
+    }
+
+    #[test]
+    fn elastic_energy_matches_fine_quadrature() {
+        let spline = random_spline(3, 13);
+        let rule = crate::quadrature::GaussLegendre::new(64);
+        let reference: f64 = spline
+            .segments()
+            .iter()
+            .map(|s| rule.integrate(0.0, 1.0, |t| s.curvature(t).powi(2) * s.speed(t)))
+            .sum();
+        assert!((spline.elastic_energy() - reference).abs() < 1e-6 * reference);
     }
 
     #[test]

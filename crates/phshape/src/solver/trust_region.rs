@@ -171,7 +171,7 @@ fn normal_step(
     radius: f64,
 ) -> DVector<f64> {
     let n = jacobian.ncols();
-    if constraints.len() == 0 || max_abs(constraints) == 0.0 {
+    if constraints.is_empty() || max_abs(constraints) == 0.0 {
         return DVector::zeros(n);
     }
     let newton = null_space.min_norm_correction(constraints);

@@ -1,0 +1,218 @@
+//! The `phshape` binary on small files: the JSON contract, streams with bad lines, errors
+//! and exit codes.
+
+mod common;
+
+use serde_json::Value;
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+fn data(name: &str) -> String {
+    format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn phshape(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_phshape"))
+        .args(args)
+        .output()
+        .expect("binary runs")
+}
+
+fn json_lines(output: &Output) -> Vec<Value> {
+    String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("each output line is JSON"))
+        .collect()
+}
+
+#[test]
+fn reconstructs_a_pose_file_to_the_json_contract() {
+    let out = phshape(&[
+        "reconstruct",
+        &data("planar_c_pos_stations.json"),
+        "--samples",
+        "11",
+        "--tangents",
+        "none",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["name"], "planar_c_pos_stations");
+    assert_eq!(v["status"], "converged");
+    assert_eq!(v["message"], "");
+    assert_eq!(v["segment_lengths"].as_array().unwrap().len(), 3);
+    for key in ["arc_length", "position", "tangent"] {
+        assert_eq!(v["knots"][key].as_array().unwrap().len(), 4, "knots.{key}");
+    }
+    let samples = v["samples"]["position"].as_array().unwrap();
+    assert_eq!(samples.len(), 11);
+    let s = v["samples"]["arc_length"].as_array().unwrap();
+    assert!((s[10].as_f64().unwrap() - 525.0).abs() < 1e-8);
+    for key in [
+        "iterations",
+        "max_constraint_residual",
+        "cost",
+        "solve_time_us",
+    ] {
+        assert!(v["report"][key].is_number(), "report.{key}");
+    }
+    assert!(v["report"]["max_constraint_residual"].as_f64().unwrap() < 1e-8);
+    // Measured knots are met.
+    let tip = &v["knots"]["position"][3];
+    assert!((tip[0].as_f64().unwrap() - 468.328420648).abs() < 1e-7);
+    // Sparse ground truth gives errors.
+    let rms = v["errors"]["rms_mm"].as_f64().unwrap();
+    assert!(rms > 0.0 && rms < 1.0, "rms {rms}");
+    let pct = v["errors"]["rms_pct"].as_f64().unwrap();
+    assert!((pct - 100.0 * rms / 525.0).abs() < 1e-12);
+    assert!(v["errors"]["end_knot_mm"].as_f64().unwrap() < 1e-6);
+}
+
+#[test]
+fn a_public_pose_reconstructs_from_every_sensor_mix() {
+    let pose = common::elastica_dir().join("spatial_helix.json");
+    for (positions, tangents) in [
+        ("all", "none"),
+        ("none", "all"),
+        ("1,2", "all"),
+        ("2,3", "all"),
+    ] {
+        let out = phshape(&[
+            "reconstruct",
+            pose.to_str().unwrap(),
+            "--positions",
+            positions,
+            "--tangents",
+            tangents,
+        ]);
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(
+            v["status"], "converged",
+            "{positions}/{tangents}: {}",
+            v["message"]
+        );
+        assert!(v["errors"]["rms_pct"].as_f64().unwrap() < 0.5);
+    }
+}
+
+#[test]
+fn a_stream_with_bad_lines_still_processes_the_others_in_order() {
+    let out = phshape(&["reconstruct", &data("stream.jsonl"), "--samples", "5"]);
+    assert_eq!(out.status.code(), Some(2), "bad input gives exit code 2");
+    let lines = json_lines(&out);
+    assert_eq!(lines.len(), 5);
+    assert_eq!(lines[0]["name"], "first");
+    assert_ne!(lines[0]["status"], "invalid_input");
+    assert_eq!(lines[1]["status"], "invalid_input");
+    let message = lines[1]["message"].as_str().unwrap();
+    assert!(
+        message.contains("line 2") && message.contains("EOF"),
+        "{message}"
+    );
+    assert_eq!(lines[2]["status"], "invalid_input");
+    assert!(
+        lines[2]["message"]
+            .as_str()
+            .unwrap()
+            .contains("segment 2: length -175"),
+        "{}",
+        lines[2]["message"]
+    );
+    assert_eq!(lines[3]["status"], "invalid_input");
+    assert!(
+        lines[3]["message"]
+            .as_str()
+            .unwrap()
+            .contains("knots.tangent: 3 entries"),
+        "{}",
+        lines[3]["message"]
+    );
+    // Knot 2 unseen (null): P134 with every tangent.
+    assert_eq!(lines[4]["name"], "last");
+    assert_eq!(lines[4]["status"], "converged", "{}", lines[4]["message"]);
+}
+
+#[test]
+fn reads_json_lines_from_stdin_and_writes_to_a_file() {
+    let output =
+        std::env::temp_dir().join(format!("phshape-cli-test-{}.jsonl", std::process::id()));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_phshape"))
+        .args([
+            "reconstruct",
+            "-",
+            "--samples",
+            "3",
+            "-o",
+            output.to_str().unwrap(),
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pose = std::fs::read_to_string(data("planar_c_pos_stations.json")).unwrap();
+    let one_line: Value = serde_json::from_str(&pose).unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    writeln!(stdin, "{one_line}").unwrap();
+    writeln!(stdin).unwrap();
+    writeln!(stdin, "{one_line}").unwrap();
+    drop(stdin);
+    let status = child.wait().unwrap();
+    assert!(status.success());
+    let written = std::fs::read_to_string(&output).unwrap();
+    std::fs::remove_file(&output).ok();
+    let lines: Vec<Value> = written
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2, "blank lines are skipped");
+    assert_eq!(lines[0]["samples"]["position"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn an_unknown_knot_in_a_spec_is_invalid_input() {
+    let out = phshape(&[
+        "reconstruct",
+        &data("planar_c_pos_stations.json"),
+        "--positions",
+        "1,7",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], "invalid_input");
+    assert!(
+        v["message"]
+            .as_str()
+            .unwrap()
+            .contains("--positions: knot 7 does not exist"),
+        "{}",
+        v["message"]
+    );
+}
+
+#[test]
+fn a_malformed_spec_or_missing_file_fails_with_a_message() {
+    let out = phshape(&[
+        "reconstruct",
+        &data("planar_c_pos_stations.json"),
+        "--tangents",
+        "1,x",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "clap rejects bad arguments with 2"
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("'x' is not a knot number"));
+    let out = phshape(&["reconstruct", "/nonexistent/pose.json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot read /nonexistent/pose.json"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"));
+}
