@@ -328,6 +328,7 @@ pub fn reconstruct(
         // keep the plausible solution of least elastic energy.
         let restart_options = SolverOptions {
             max_iterations: options.solver.max_iterations.min(RESTART_ITERATIONS),
+            restore_first: true,
             ..options.solver.clone()
         };
         let mut best: Option<(f64, Stage)> = None;

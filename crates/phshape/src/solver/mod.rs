@@ -59,6 +59,9 @@ pub struct SolverOptions {
     pub optimality_tolerance: f64,
     /// Keep one [`IterationRecord`] per iteration in the workspace (for diagnostics).
     pub record_history: bool,
+    /// Before the SQP iterations, restore feasibility by Levenberg-Marquardt on `|c|^2`
+    /// (useful from starts far from the constraints, such as restarts).
+    pub restore_first: bool,
 }
 
 /// One iteration of a solve, kept when [`SolverOptions::record_history`] is set.
@@ -91,6 +94,7 @@ impl Default for SolverOptions {
             constraint_tolerance: 1e-12,
             optimality_tolerance: 1e-9,
             record_history: false,
+            restore_first: false,
         }
     }
 }

@@ -286,6 +286,66 @@ fn evaluate<P: Problem>(problem: &P, ws: &mut SolverWorkspace) -> (f64, f64, f64
     )
 }
 
+/// Levenberg-Marquardt on `|c(x)|^2 / 2` from `ws.x` (Gauss-Newton matrix `J^T J + G^T G`
+/// with Nielsen's damping): the feasibility restoration of [`SolverOptions::restore_first`].
+/// Returns the number of steps taken.
+fn restore_feasibility<P: Problem>(
+    problem: &P,
+    ws: &mut SolverWorkspace,
+    max_steps: usize,
+    tolerance: f64,
+) -> usize {
+    let n = problem.num_variables();
+    let mut damping = 1e-6;
+    let mut growth = 2.0;
+    problem.constraints(ws.x.as_slice(), ws.constraints.as_mut_slice());
+    let mut violation_sq = ws.constraints.norm_squared();
+    let mut steps = 0;
+    while steps < max_steps && max_abs(&ws.constraints) > tolerance {
+        steps += 1;
+        problem.constraint_jacobian(ws.x.as_slice(), &mut ws.jacobian);
+        problem.gauge_rows(ws.x.as_slice(), &mut ws.gauge_rows);
+        let gradient = ws.jacobian.tr_mul(&ws.constraints);
+        let mut normal = ws.jacobian.tr_mul(&ws.jacobian);
+        normal.gemm_tr(1.0, &ws.gauge_rows, &ws.gauge_rows, 1.0);
+        let scale = normal.diagonal().amax().max(1e-300);
+        let mut accepted = false;
+        for _ in 0..40 {
+            let mut damped = normal.clone();
+            for i in 0..n {
+                damped[(i, i)] += damping * scale;
+            }
+            let Some(cholesky) = damped.cholesky() else {
+                damping *= growth;
+                growth *= 2.0;
+                continue;
+            };
+            let step = -cholesky.solve(&gradient);
+            let predicted = violation_sq - (&ws.constraints + &ws.jacobian * &step).norm_squared();
+            ws.trial_x.copy_from(&ws.x);
+            ws.trial_x += &step;
+            problem.constraints(ws.trial_x.as_slice(), ws.trial_constraints.as_mut_slice());
+            let trial_sq = ws.trial_constraints.norm_squared();
+            let ratio = (violation_sq - trial_sq) / predicted;
+            if trial_sq.is_finite() && predicted > 0.0 && ratio > 1e-4 {
+                damping *= (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0);
+                growth = 2.0;
+                std::mem::swap(&mut ws.x, &mut ws.trial_x);
+                std::mem::swap(&mut ws.constraints, &mut ws.trial_constraints);
+                violation_sq = trial_sq;
+                accepted = true;
+                break;
+            }
+            damping *= growth;
+            growth *= 2.0;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    steps
+}
+
 /// Minimizes `problem` from `x0`. The solution and multipliers stay in `workspace`.
 ///
 /// Never panics on numerical trouble: the report's termination says what happened.
@@ -308,11 +368,21 @@ pub fn solve<P: Problem>(
     ws.x.as_mut_slice().copy_from_slice(x0);
     ws.history.clear();
     ws.multipliers.fill(0.0);
+    let restoration_steps = if options.restore_first && m > 0 {
+        restore_feasibility(
+            problem,
+            ws,
+            options.max_iterations / 2,
+            0.1 * options.constraint_tolerance,
+        )
+    } else {
+        0
+    };
 
     let mut radius = 1.0 + max_abs(&ws.x);
     let mut penalty = 1.0f64;
     let mut best_violation = f64::INFINITY;
-    let mut best_violation_iteration = 0;
+    let mut best_violation_iteration = restoration_steps;
     let mut report = SolverReport {
         termination: Termination::IterationLimit,
         iterations: 0,
@@ -323,7 +393,7 @@ pub fn solve<P: Problem>(
     };
 
     let (mut f, mut violation, mut optimality, mut null_space) = evaluate(problem, ws);
-    for iteration in 0..=options.max_iterations {
+    for iteration in restoration_steps..=options.max_iterations {
         report.iterations = iteration;
         report.objective = f;
         report.max_constraint_violation = violation;
