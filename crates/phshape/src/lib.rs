@@ -53,9 +53,9 @@ pub use layout::Mode;
 pub use measurements::Measurements;
 pub use metrics::{shape_errors, ShapeErrors};
 pub use ph::PhQuintic;
-pub use problem::ConstraintKind;
+pub use problem::{ConstraintKind, NoiseModel};
 pub use reconstruct::{
-    reconstruct, ModeChoice, ReconstructOptions, Reconstruction, Report, Status,
+    reconstruct, Estimator, ModeChoice, ReconstructOptions, Reconstruction, Report, Status,
 };
 pub use spline::{BackbonePoint, PhSpline};
 

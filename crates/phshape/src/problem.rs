@@ -66,10 +66,43 @@ pub(crate) struct Selection {
     pub tangents: bool,
 }
 
-/// The exact-constraint problem of method section 2, corrected as in section 3.
+/// Measurement noise of the noise-aware (MAP) estimate, one standard deviation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseModel {
+    /// Marker position noise per coordinate, mm.
+    pub sigma_position_mm: f64,
+    /// IMU tangent direction noise, degrees.
+    pub sigma_tangent_deg: f64,
+    /// Weight of the bending energy (eq. 13, in units of the mean segment length) against
+    /// the whitened squared residuals.
+    pub energy_weight: f64,
+}
+
+impl Default for NoiseModel {
+    /// 1 mm markers, 2.5 degree IMUs (the BNO055 of the paper), energy weight 1.
+    fn default() -> Self {
+        Self {
+            sigma_position_mm: 1.0,
+            sigma_tangent_deg: 2.5,
+            energy_weight: 1.0,
+        }
+    }
+}
+
+/// A squared residual term `weight * q(x)^2 / 2` of the noise-aware objective.
+struct Residual {
+    form: LocalQuadratic,
+    weight: f64,
+}
+
+/// The reconstruction problem: the exact-constraint problem of method section 2 (corrected
+/// as in section 3), or the noise-aware one of section 3.3 with the lengths hard and the
+/// measurements as whitened residuals.
 pub(crate) struct ReconstructionProblem {
     layout: Layout,
     energy: Vec<LocalQuadratic>,
+    energy_weight: f64,
+    residuals: Vec<Residual>,
     constraints: Vec<LocalQuadratic>,
     kinds: Vec<ConstraintKind>,
 }
@@ -125,9 +158,79 @@ impl ReconstructionProblem {
         Self {
             layout,
             energy,
+            energy_weight: 1.0,
+            residuals: Vec::new(),
             constraints,
             kinds,
         }
+    }
+
+    /// The noise-aware (MAP) problem: `min w f + sum_k (r_k / sigma_k)^2 / 2` subject to the
+    /// segment lengths, with `r_k` each coordinate of `p_k(x) - measured p_k` for every seen
+    /// knot but the anchor (the curve starts at the anchor) and each part of the direction
+    /// form at every measured tangent, whitened as `sqrt(speed) sin(theta / 2) ~
+    /// sqrt(l) theta / 2` (see [`knot_direction`]) so that its square is `(theta / sigma)^2`.
+    pub fn map(
+        layout: Layout,
+        measurements: &Measurements,
+        unit_mm: f64,
+        selection: Selection,
+        noise: &NoiseModel,
+    ) -> Self {
+        let mut problem = Self::exact(
+            layout,
+            measurements,
+            unit_mm,
+            Selection {
+                positions: false,
+                tangents: false,
+            },
+        );
+        problem.energy_weight = noise.energy_weight;
+        let axes = match layout.mode {
+            Mode::Planar => 2,
+            Mode::Spatial => 3,
+        };
+        if selection.positions {
+            let position_weight = (unit_mm / noise.sigma_position_mm).powi(2);
+            let anchor = measurements.base_position_mm();
+            for k in measurements.seen_knots().filter(|&k| k > 0) {
+                let target = (measurements.position_mm(k).expect("seen") - anchor) / unit_mm;
+                let forms = displacement_between_knots(layout, 0, k);
+                for (axis, mut form) in forms.into_iter().enumerate().take(axes) {
+                    form.add_constant(-target[axis]);
+                    problem.residuals.push(Residual {
+                        form,
+                        weight: position_weight,
+                    });
+                }
+            }
+        }
+        if selection.tangents {
+            let half_sigma = 0.5 * noise.sigma_tangent_deg.to_radians();
+            let lengths = measurements.segment_lengths_mm();
+            for knot in measurements.tangent_knots() {
+                let tangent = measurements.tangent(knot).expect("measured");
+                let adjacent: Vec<f64> =
+                    [knot.checked_sub(1), (knot < lengths.len()).then_some(knot)]
+                        .into_iter()
+                        .flatten()
+                        .map(|i| lengths[i] / unit_mm)
+                        .collect();
+                let speed = adjacent.iter().sum::<f64>() / adjacent.len() as f64;
+                let weight = 1.0 / (speed * half_sigma * half_sigma);
+                for form in knot_direction(layout, knot, &tangent).expect("validated unit tangent")
+                {
+                    problem.residuals.push(Residual { form, weight });
+                }
+            }
+        }
+        problem
+    }
+
+    /// The bending energy of eq. 13 at `x` (scaled units), without its weight.
+    pub fn bending_energy(&self, x: &[f64]) -> f64 {
+        self.energy.iter().map(|q| q.value(x)).sum()
     }
 
     /// What constraint `index` stands for.
@@ -151,13 +254,21 @@ impl Problem for ReconstructionProblem {
     }
 
     fn objective(&self, x: &[f64]) -> f64 {
-        self.energy.iter().map(|q| q.value(x)).sum()
+        self.energy_weight * self.bending_energy(x)
+            + self
+                .residuals
+                .iter()
+                .map(|r| 0.5 * r.weight * r.form.value(x).powi(2))
+                .sum::<f64>()
     }
 
     fn objective_gradient(&self, x: &[f64], gradient: &mut [f64]) {
         gradient.fill(0.0);
         for q in &self.energy {
-            q.add_gradient(x, 1.0, gradient);
+            q.add_gradient(x, self.energy_weight, gradient);
+        }
+        for r in &self.residuals {
+            r.form.add_gradient(x, r.weight * r.form.value(x), gradient);
         }
     }
 
@@ -174,10 +285,14 @@ impl Problem for ReconstructionProblem {
         }
     }
 
-    fn lagrangian_hessian(&self, _x: &[f64], multipliers: &[f64], hessian: &mut DMatrix<f64>) {
+    fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut DMatrix<f64>) {
         hessian.fill(0.0);
         for q in &self.energy {
-            q.add_hessian(1.0, hessian);
+            q.add_hessian(self.energy_weight, hessian);
+        }
+        for r in &self.residuals {
+            r.form.add_gradient_outer_product(x, r.weight, hessian);
+            r.form.add_hessian(r.weight * r.form.value(x), hessian);
         }
         for (q, &lambda) in self.constraints.iter().zip(multipliers) {
             if lambda != 0.0 {
@@ -273,6 +388,40 @@ mod tests {
                 let check = check_derivatives(&problem, &x, &lambda, 1e-5, 1.0);
                 assert!(check.max_error() < 1e-8, "{mode:?} N={n}: {check:?}");
             }
+        }
+    }
+
+    #[test]
+    fn noise_aware_derivatives_match_finite_differences() {
+        for (mode, planar) in [(Mode::Spatial, false), (Mode::Planar, true)] {
+            let layout = Layout {
+                mode,
+                num_segments: 3,
+            };
+            let m = measurements(3, planar, 77);
+            let noise = NoiseModel {
+                sigma_position_mm: 0.5,
+                sigma_tangent_deg: 3.0,
+                energy_weight: 0.7,
+            };
+            let problem = ReconstructionProblem::map(
+                layout,
+                &m,
+                1.1,
+                Selection {
+                    positions: true,
+                    tangents: true,
+                },
+                &noise,
+            );
+            assert_eq!(problem.num_constraints(), 3, "only the lengths are hard");
+            let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+            let x: Vec<f64> = (0..problem.num_variables())
+                .map(|_| rng.gen_range(-1.5..1.5))
+                .collect();
+            let lambda = [0.3, -1.2, 0.8];
+            let check = check_derivatives(&problem, &x, &lambda, 1e-5, 1.0);
+            assert!(check.max_error() < 1e-7, "{mode:?}: {check:?}");
         }
     }
 

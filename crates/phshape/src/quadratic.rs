@@ -143,6 +143,27 @@ impl LocalQuadratic {
         }
     }
 
+    /// `hess += scale * grad q grad q^T` on the window (the Gauss-Newton part of the Hessian
+    /// of `q^2 / 2`).
+    pub fn add_gradient_outer_product(&self, x: &[f64], scale: f64, hess: &mut DMatrix<f64>) {
+        let w = self.window(x);
+        let n = self.len;
+        let gradient: Vec<f64> = (0..n)
+            .map(|i| {
+                let row = &self.matrix[i * n..(i + 1) * n];
+                2.0 * row.iter().zip(w).map(|(m, v)| m * v).sum::<f64>() + self.linear[i]
+            })
+            .collect();
+        for i in 0..n {
+            if gradient[i] == 0.0 {
+                continue;
+            }
+            for j in 0..n {
+                hess[(self.offset + i, self.offset + j)] += scale * gradient[i] * gradient[j];
+            }
+        }
+    }
+
     /// `hess[offset.., offset..] += scale * 2 M`.
     pub fn add_hessian(&self, scale: f64, hess: &mut DMatrix<f64>) {
         let n = self.len;

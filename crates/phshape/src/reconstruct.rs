@@ -5,7 +5,7 @@ use crate::error::Error;
 use crate::init::{self, initial_guess};
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
-use crate::problem::{ReconstructionProblem, Selection};
+use crate::problem::{NoiseModel, ReconstructionProblem, Selection};
 use crate::solver::{
     self, IterationRecord, Problem, SolverOptions, SolverReport, SolverWorkspace, Termination,
 };
@@ -24,11 +24,35 @@ pub enum ModeChoice {
     Spatial,
 }
 
+/// How measurements enter the problem.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Estimator {
+    /// Every used measurement is a hard equality constraint (the paper's formulation,
+    /// corrected). For exact data; noisy chords and over-determined fusion are infeasible.
+    #[default]
+    Exact,
+    /// Segment lengths hard, measurements as residuals whitened by their noise, the bending
+    /// energy as a prior (method note 3.3): always feasible.
+    NoiseAware(NoiseModel),
+}
+
+impl Estimator {
+    /// `"exact"` or `"noise_aware"`.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Estimator::Exact => "exact",
+            Estimator::NoiseAware(_) => "noise_aware",
+        }
+    }
+}
+
 /// Settings of a reconstruction.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ReconstructOptions {
     /// Curve model.
     pub mode: ModeChoice,
+    /// Exact constraints or the noise-aware estimate.
+    pub estimator: Estimator,
     /// Newton/SQP settings, in the problem's scaled units (lengths divided by the mean
     /// segment length).
     pub solver: SolverOptions,
@@ -76,8 +100,13 @@ pub struct Report {
     pub mode: Mode,
     /// Newton iterations over all stages.
     pub iterations: usize,
-    /// Largest `|L_i - l_i|` and displacement error between consecutive seen knots, mm.
+    /// The estimator used.
+    pub estimator: &'static str,
+    /// Largest violation of a hard constraint, mm: `|L_i - l_i|`, and for the exact estimator
+    /// the displacement error between consecutive seen knots.
     pub max_constraint_residual_mm: f64,
+    /// Largest distance between a seen knot and its measured position, mm.
+    pub max_position_residual_mm: f64,
     /// Largest angle between a measured tangent and the curve's, degrees (0 without tangents).
     pub max_tangent_residual_deg: f64,
     /// The bending energy of eq. 13 at the result, mm.
@@ -153,7 +182,7 @@ fn equation_count(m: &Measurements, mode: Mode) -> (usize, usize) {
 /// that over-determines it while the spatial one is not (the planar model has `2N + 4`
 /// unknowns: with more than four segments it cannot meet every knot position and length at
 /// once, and the spatial model then finds the exact shape, leaving the plane if it must).
-fn choose_mode(m: &Measurements, choice: ModeChoice) -> Result<Mode, Error> {
+fn choose_mode(m: &Measurements, choice: ModeChoice, exact: bool) -> Result<Mode, Error> {
     let tolerance_mm = PLANAR_RELATIVE_TOLERANCE * m.total_length_mm();
     match choice {
         ModeChoice::Spatial => Ok(Mode::Spatial),
@@ -164,6 +193,9 @@ fn choose_mode(m: &Measurements, choice: ModeChoice) -> Result<Mode, Error> {
         ModeChoice::Auto => {
             if !m.is_planar(tolerance_mm) {
                 return Ok(Mode::Spatial);
+            }
+            if !exact {
+                return Ok(Mode::Planar);
             }
             let (planar_equations, planar_free) = equation_count(m, Mode::Planar);
             let (spatial_equations, spatial_free) = equation_count(m, Mode::Spatial);
@@ -206,15 +238,22 @@ struct Stage {
     problem: ReconstructionProblem,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_stage(
     layout: Layout,
     m: &Measurements,
     unit_mm: f64,
     selection: Selection,
+    estimator: &Estimator,
     start: &[f64],
     options: &SolverOptions,
 ) -> Stage {
-    let problem = ReconstructionProblem::exact(layout, m, unit_mm, selection);
+    let problem = match estimator {
+        Estimator::Exact => ReconstructionProblem::exact(layout, m, unit_mm, selection),
+        Estimator::NoiseAware(noise) => {
+            ReconstructionProblem::map(layout, m, unit_mm, selection, noise)
+        }
+    };
     let mut workspace = SolverWorkspace::new(&problem);
     let report = solver::solve(&problem, start, options, &mut workspace);
     Stage {
@@ -241,8 +280,11 @@ pub fn reconstruct(
 ) -> Result<Reconstruction, Error> {
     let started = Instant::now();
     let m = measurements;
-    let mode = choose_mode(m, options.mode)?;
-    check_chords(m)?;
+    let exact = options.estimator == Estimator::Exact;
+    let mode = choose_mode(m, options.mode, exact)?;
+    if exact {
+        check_chords(m)?;
+    }
     let layout = Layout {
         mode,
         num_segments: m.num_segments(),
@@ -287,6 +329,7 @@ pub fn reconstruct(
                 &source,
                 unit_mm,
                 tangents_only,
+                &Estimator::Exact,
                 &guess,
                 &options.solver,
             );
@@ -317,7 +360,16 @@ pub fn reconstruct(
             && spline_of(&stage.x).elastic_energy() <= energy_limit
     };
 
-    let mut stage = run_stage(layout, m, unit_mm, full, &smooth_start, &options.solver);
+    let estimator = &options.estimator;
+    let mut stage = run_stage(
+        layout,
+        m,
+        unit_mm,
+        full,
+        estimator,
+        &smooth_start,
+        &options.solver,
+    );
     iterations += stage.report.iterations;
     history.extend_from_slice(&stage.history);
     let over_determined = stage.problem.num_constraints() > stage.problem.degrees_of_freedom();
@@ -336,7 +388,7 @@ pub fn reconstruct(
             .iter()
             .enumerate()
         {
-            let trial = run_stage(layout, m, unit_mm, full, start, &restart_options);
+            let trial = run_stage(layout, m, unit_mm, full, estimator, start, &restart_options);
             iterations += trial.report.iterations;
             history.extend_from_slice(&trial.history);
             if trial.report.termination == Termination::Converged {
@@ -374,9 +426,11 @@ pub fn reconstruct(
         message,
         mode,
         iterations,
-        max_constraint_residual_mm: max_constraint_residual_mm(&spline, m),
+        estimator: estimator.name(),
+        max_constraint_residual_mm: max_constraint_residual_mm(&spline, m, exact),
+        max_position_residual_mm: max_position_residual_mm(&spline, m),
         max_tangent_residual_deg: max_tangent_residual_deg(&spline, m),
-        cost: stage.problem.objective(&stage.x) * unit_mm,
+        cost: stage.problem.bending_energy(&stage.x) * unit_mm,
         num_constraints: stage.problem.num_constraints(),
         degrees_of_freedom: stage.problem.degrees_of_freedom(),
         solve_time: started.elapsed(),
@@ -456,13 +510,23 @@ fn chord_arc_energy(m: &Measurements) -> f64 {
         .sum()
 }
 
-fn max_constraint_residual_mm(spline: &PhSpline, m: &Measurements) -> f64 {
+fn max_position_residual_mm(spline: &PhSpline, m: &Measurements) -> f64 {
+    m.seen_knots()
+        .map(|k| (spline.knot_position_mm(k) - m.position_mm(k).expect("seen")).norm())
+        .fold(0.0, f64::max)
+}
+
+fn max_constraint_residual_mm(spline: &PhSpline, m: &Measurements, exact: bool) -> f64 {
     let actual = spline.segment_lengths_mm();
     let lengths = actual
         .iter()
         .zip(m.segment_lengths_mm())
         .map(|(l, target)| (l - target).abs());
-    let seen: Vec<usize> = m.seen_knots().collect();
+    let seen: Vec<usize> = if exact {
+        m.seen_knots().collect()
+    } else {
+        Vec::new()
+    };
     let displacements = seen.windows(2).map(|pair| {
         let (from, to) = (pair[0], pair[1]);
         let measured = m.position_mm(to).expect("seen") - m.position_mm(from).expect("seen");

@@ -1,0 +1,135 @@
+//! Exact constraints against the noise-aware estimate on the public PyElastica shapes, with
+//! exact sensor data and with seeded noise (markers uniform in +-3 mm per coordinate, IMU
+//! tangents rotated by an angle uniform in [0, 5] degrees about a random perpendicular axis):
+//! the share of converged solves and the RMS error against the centerline.
+//!
+//! ```text
+//! cargo run --release -p phshape-cli --example estimators [ELASTICA_DIR] [TRIALS]
+//! ```
+
+use nalgebra::{Rotation3, Unit, Vector3};
+use phshape::{
+    reconstruct, shape_errors, Estimator, Measurements, NoiseModel, ReconstructOptions, Status,
+};
+use phshape_cli::commands::reconstruct::{measurements, Settings};
+use phshape_cli::pose::{interpolate, PoseFile};
+use rand::{Rng, SeedableRng};
+
+fn perturbed(
+    m: &Measurements,
+    rng: &mut impl Rng,
+    position_mm: f64,
+    tangent_deg: f64,
+) -> Measurements {
+    let mut out = Measurements::new(m.segment_lengths_mm().to_vec())
+        .unwrap()
+        .with_base_position(m.base_position_mm())
+        .unwrap();
+    for k in 0..m.num_knots() {
+        if let Some(p) = m.position_mm(k) {
+            let noise = if k == 0 {
+                Vector3::zeros()
+            } else {
+                Vector3::from_fn(|_, _| rng.gen_range(-position_mm..=position_mm))
+            };
+            out = out.with_position(k, p + noise).unwrap();
+        }
+        if let Some(t) = m.tangent(k) {
+            let axis = t.cross(&Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            ));
+            let angle = rng.gen_range(0.0..=tangent_deg).to_radians();
+            let rotated = Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle) * t;
+            out = out.with_tangent(k, rotated).unwrap();
+        }
+    }
+    out
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let dir = args
+        .get(1)
+        .map_or("../shared/data/elastica", String::as_str);
+    let trials: usize = args.get(2).map_or(Ok(20), |s| s.parse())?;
+    let mut files: Vec<_> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    let noise_model = NoiseModel {
+        sigma_position_mm: 3.0 / 3f64.sqrt(),
+        sigma_tangent_deg: 2.9,
+        energy_weight: 1.0,
+    };
+    let estimators = [
+        ("exact", Estimator::Exact),
+        ("noise-aware", Estimator::NoiseAware(noise_model)),
+    ];
+    println!("| shape | case | data | estimator | converged | median RMS mm | max RMS mm |");
+    println!("|---|---|---|---|---|---|---|");
+    for path in files {
+        let pose = PoseFile::parse(&std::fs::read_to_string(&path)?)?;
+        let total: f64 = pose.segment_lengths.iter().sum();
+        let truth = pose.ground_truth()?.expect("centerline");
+        let name = pose.name.clone().unwrap_or_default();
+        let mut cases = vec![
+            ("vision", "all", "none"),
+            ("IMU", "none", "all"),
+            ("fusion", "all", "all"),
+        ];
+        if pose.segment_lengths.len() == 3 {
+            cases.extend([
+                ("P12", "1,2", "all"),
+                ("P23", "2,3", "all"),
+                ("P123", "1,2,3", "all"),
+            ]);
+        }
+        for (label, positions, tangents) in cases {
+            let settings = Settings {
+                positions: positions.parse().map_err(anyhow::Error::msg)?,
+                tangents: tangents.parse().map_err(anyhow::Error::msg)?,
+                samples: 101,
+                exact: true,
+                mode: phshape::ModeChoice::Auto,
+            };
+            let clean = measurements(&pose, &settings)?;
+            for (noisy, runs) in [(false, 1), (true, trials)] {
+                for (estimator_name, estimator) in &estimators {
+                    let mut rng = rand::rngs::StdRng::seed_from_u64(42);
+                    let mut converged = 0;
+                    let mut rms: Vec<f64> = Vec::new();
+                    for _ in 0..runs {
+                        let m = if noisy {
+                            perturbed(&clean, &mut rng, 3.0, 5.0)
+                        } else {
+                            clean.clone()
+                        };
+                        let options = ReconstructOptions {
+                            estimator: *estimator,
+                            ..ReconstructOptions::default()
+                        };
+                        if let Ok(shape) = reconstruct(&m, &options) {
+                            if shape.report.status == Status::Converged {
+                                converged += 1;
+                                let e =
+                                    shape_errors(&shape.spline, &truth, interpolate(&truth, total))
+                                        .unwrap();
+                                rms.push(e.rms_mm);
+                            }
+                        }
+                    }
+                    rms.sort_by(f64::total_cmp);
+                    let median = rms
+                        .get(rms.len() / 2)
+                        .map_or("-".into(), |v| format!("{v:.2}"));
+                    let max = rms.last().map_or("-".into(), |v| format!("{v:.2}"));
+                    println!("| {name} | {label} | {} | {estimator_name} | {converged}/{runs} | {median} | {max} |", if noisy { "noisy" } else { "exact" });
+                }
+            }
+        }
+    }
+    Ok(())
+}
