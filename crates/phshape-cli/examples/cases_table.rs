@@ -7,7 +7,7 @@
 //! cargo run --release -p phshape-cli --example cases_table [ELASTICA_DIR] [REPETITIONS]
 //! ```
 
-use phshape::{reconstruct, shape_errors, ModeChoice, ReconstructOptions};
+use phshape::{reconstruct, shape_errors, Estimator, ModeChoice, ReconstructOptions};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
 use phshape_cli::pose::{interpolate, PoseFile};
 use std::time::Instant;
@@ -23,8 +23,10 @@ fn main() -> anyhow::Result<()> {
         .filter(|p| p.extension().is_some_and(|e| e == "json"))
         .collect();
     files.sort();
-    println!("| shape | case | status | RMS mm (%) | end knot mm (%) | median solve us |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "| shape | case | estimator | status | RMS mm (%) | end knot mm (%) | median solve us |"
+    );
+    println!("|---|---|---|---|---|---|---|");
     for path in files {
         let pose = PoseFile::parse(&std::fs::read_to_string(&path)?)?;
         let n = pose.segment_lengths.len();
@@ -53,38 +55,49 @@ fn main() -> anyhow::Result<()> {
                 samples: 101,
                 exact: true,
                 mode: ModeChoice::Auto,
+                sigma_position_mm: None,
+                sigma_tangent_deg: None,
             };
             let name = pose.name.clone().unwrap_or_default();
             let m = measurements(&pose, &settings)?;
-            let options = ReconstructOptions::default();
-            let shape = match reconstruct(&m, &options) {
-                Ok(shape) => shape,
-                Err(e) => {
-                    println!("| {name} | {label} | invalid input: {e} | | | |");
-                    continue;
-                }
-            };
-            let mut times: Vec<f64> = (0..repetitions)
-                .map(|_| {
-                    let start = Instant::now();
-                    let r = reconstruct(&m, &options);
-                    let elapsed = start.elapsed().as_secs_f64() * 1e6;
-                    std::hint::black_box(r).ok();
-                    elapsed
-                })
-                .collect();
-            times.sort_by(f64::total_cmp);
-            let e =
-                shape_errors(&shape.spline, &truth, interpolate(&truth, total)).expect("stations");
-            println!(
-                "| {name} | {label} | {} | {:.3} ({:.2}%) | {:.3} ({:.2}%) | {:.0} |",
-                shape.report.status,
-                e.rms_mm,
-                100.0 * e.rms_mm / total,
-                e.end_knot_mm,
-                100.0 * e.end_knot_mm / total,
-                times[times.len() / 2]
-            );
+            for estimator in [Estimator::Exact, Estimator::default()] {
+                let options = ReconstructOptions {
+                    estimator,
+                    ..ReconstructOptions::default()
+                };
+                let shape = match reconstruct(&m, &options) {
+                    Ok(shape) => shape,
+                    Err(e) => {
+                        println!(
+                            "| {name} | {label} | {} | invalid input: {e} | | | |",
+                            estimator.name()
+                        );
+                        continue;
+                    }
+                };
+                let mut times: Vec<f64> = (0..repetitions)
+                    .map(|_| {
+                        let start = Instant::now();
+                        let r = reconstruct(&m, &options);
+                        let elapsed = start.elapsed().as_secs_f64() * 1e6;
+                        std::hint::black_box(r).ok();
+                        elapsed
+                    })
+                    .collect();
+                times.sort_by(f64::total_cmp);
+                let e = shape_errors(&shape.spline, &truth, interpolate(&truth, total))
+                    .expect("stations");
+                println!(
+                    "| {name} | {label} | {} | {} | {:.3} ({:.2}%) | {:.3} ({:.2}%) | {:.0} |",
+                    estimator.name(),
+                    shape.report.status,
+                    e.rms_mm,
+                    100.0 * e.rms_mm / total,
+                    e.end_knot_mm,
+                    100.0 * e.end_knot_mm / total,
+                    times[times.len() / 2]
+                );
+            }
         }
     }
     Ok(())

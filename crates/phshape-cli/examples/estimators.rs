@@ -7,46 +7,11 @@
 //! cargo run --release -p phshape-cli --example estimators [ELASTICA_DIR] [TRIALS]
 //! ```
 
-use nalgebra::{Rotation3, Unit, Vector3};
-use phshape::{
-    reconstruct, shape_errors, Estimator, Measurements, NoiseModel, ReconstructOptions, Status,
-};
+use phshape::{reconstruct, shape_errors, Estimator, NoiseModel, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
+use phshape_cli::noise::{perturbed, UniformNoise};
 use phshape_cli::pose::{interpolate, PoseFile};
-use rand::{Rng, SeedableRng};
-
-fn perturbed(
-    m: &Measurements,
-    rng: &mut impl Rng,
-    position_mm: f64,
-    tangent_deg: f64,
-) -> Measurements {
-    let mut out = Measurements::new(m.segment_lengths_mm().to_vec())
-        .unwrap()
-        .with_base_position(m.base_position_mm())
-        .unwrap();
-    for k in 0..m.num_knots() {
-        if let Some(p) = m.position_mm(k) {
-            let noise = if k == 0 {
-                Vector3::zeros()
-            } else {
-                Vector3::from_fn(|_, _| rng.gen_range(-position_mm..=position_mm))
-            };
-            out = out.with_position(k, p + noise).unwrap();
-        }
-        if let Some(t) = m.tangent(k) {
-            let axis = t.cross(&Vector3::new(
-                rng.gen_range(-1.0..1.0),
-                rng.gen_range(-1.0..1.0),
-                rng.gen_range(-1.0..1.0),
-            ));
-            let angle = rng.gen_range(0.0..=tangent_deg).to_radians();
-            let rotated = Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle) * t;
-            out = out.with_tangent(k, rotated).unwrap();
-        }
-    }
-    out
-}
+use rand::SeedableRng;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -94,6 +59,8 @@ fn main() -> anyhow::Result<()> {
                 samples: 101,
                 exact: true,
                 mode: phshape::ModeChoice::Auto,
+                sigma_position_mm: None,
+                sigma_tangent_deg: None,
             };
             let clean = measurements(&pose, &settings)?;
             for (noisy, runs) in [(false, 1), (true, trials)] {
@@ -103,7 +70,14 @@ fn main() -> anyhow::Result<()> {
                     let mut rms: Vec<f64> = Vec::new();
                     for _ in 0..runs {
                         let m = if noisy {
-                            perturbed(&clean, &mut rng, 3.0, 5.0)
+                            perturbed(
+                                &clean,
+                                &UniformNoise {
+                                    position_mm: 3.0,
+                                    tangent_deg: 5.0,
+                                },
+                                &mut rng,
+                            )
                         } else {
                             clean.clone()
                         };

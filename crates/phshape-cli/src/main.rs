@@ -50,9 +50,15 @@ enum Command {
         /// Output points uniform in arc length from 0 to the total length.
         #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
         samples: u64,
-        /// Hard equality constraints for every used measurement (the paper's formulation, corrected). The default until the noise-aware estimator exists.
+        /// Hard equality constraints for every used measurement (the paper's formulation, corrected). Without it: the noise-aware estimate (lengths hard, measurements weighted by their noise).
         #[arg(long)]
         exact: bool,
+        /// Marker position noise, one standard deviation per coordinate, mm (noise-aware estimate; default 1).
+        #[arg(long, value_name = "MM")]
+        sigma_position_mm: Option<f64>,
+        /// IMU tangent noise, one standard deviation, degrees (noise-aware estimate; default 2.5).
+        #[arg(long, value_name = "DEG")]
+        sigma_tangent_deg: Option<f64>,
         /// Output format.
         #[arg(long, value_enum, default_value = "json")]
         format: Format,
@@ -128,6 +134,8 @@ fn main() -> ExitCode {
             tangents,
             samples,
             exact,
+            sigma_position_mm,
+            sigma_tangent_deg,
             format: Format::Json,
             mode,
             output,
@@ -137,6 +145,8 @@ fn main() -> ExitCode {
                 tangents,
                 samples: samples as usize,
                 exact,
+                sigma_position_mm,
+                sigma_tangent_deg,
                 mode: match mode {
                     ModeArg::Auto => ModeChoice::Auto,
                     ModeArg::Planar => ModeChoice::Planar,

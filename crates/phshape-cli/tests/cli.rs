@@ -34,6 +34,7 @@ fn reconstructs_a_pose_file_to_the_json_contract() {
         "11",
         "--tangents",
         "none",
+        "--exact",
     ]);
     assert!(
         out.status.success(),
@@ -61,6 +62,7 @@ fn reconstructs_a_pose_file_to_the_json_contract() {
         assert!(v["report"][key].is_number(), "report.{key}");
     }
     assert!(v["report"]["max_constraint_residual"].as_f64().unwrap() < 1e-8);
+    assert_eq!(v["report"]["estimator"], "exact");
     // Measured knots are met.
     let tip = &v["knots"]["position"][3];
     assert!((tip[0].as_f64().unwrap() - 468.328420648).abs() < 1e-7);
@@ -215,4 +217,31 @@ fn a_malformed_spec_or_missing_file_fails_with_a_message() {
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"));
+}
+
+#[test]
+fn the_default_estimate_is_noise_aware_and_takes_sigmas() {
+    let pose = data("planar_c_pos_stations.json");
+    let out = phshape(&[
+        "reconstruct",
+        &pose,
+        "--sigma-position-mm",
+        "2",
+        "--sigma-tangent-deg",
+        "1",
+    ]);
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], "converged");
+    assert_eq!(v["report"]["estimator"], "noise_aware");
+    // Lengths stay hard; exact data are met to well within the noise.
+    assert!(v["report"]["max_constraint_residual"].as_f64().unwrap() < 1e-8);
+    assert!(v["report"]["max_position_residual"].as_f64().unwrap() < 0.5);
+    let out = phshape(&["reconstruct", &pose, "--sigma-position-mm=-1"]);
+    assert_eq!(out.status.code(), Some(2));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["message"]
+        .as_str()
+        .unwrap()
+        .contains("--sigma-position-mm: -1 is not a positive number"));
 }

@@ -3,10 +3,19 @@
 
 mod common;
 
-use phshape::{reconstruct, shape_errors, Error, ModeChoice, ReconstructOptions, Status};
+use phshape::{
+    reconstruct, shape_errors, Error, Estimator, ModeChoice, ReconstructOptions, Status,
+};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
 use phshape_cli::pose::{interpolate, PoseFile};
 use phshape_cli::spec::KnotSpec;
+
+fn exact() -> ReconstructOptions {
+    ReconstructOptions {
+        estimator: Estimator::Exact,
+        ..ReconstructOptions::default()
+    }
+}
 
 fn settings(positions: &str, tangents: &str) -> Settings {
     Settings {
@@ -15,6 +24,8 @@ fn settings(positions: &str, tangents: &str) -> Settings {
         samples: 101,
         exact: true,
         mode: ModeChoice::Auto,
+        sigma_position_mm: None,
+        sigma_tangent_deg: None,
     }
 }
 
@@ -59,7 +70,7 @@ const FUSION_RMS_BOUND_PCT: f64 = 1.0;
 fn position_only_meets_every_knot_and_length() {
     for case in poses() {
         let m = measurements(&case.pose, &settings("all", "none")).unwrap();
-        let result = reconstruct(&m, &ReconstructOptions::default());
+        let result = reconstruct(&m, &exact());
         if case.name == "planar_s_neg_pos" {
             // Segment 2 of this pose is stretched by 0.9 um (axial strain 5e-6): no curve of
             // the nominal length joins its knots.
@@ -111,7 +122,7 @@ fn position_only_meets_every_knot_and_length() {
 fn tangent_only_meets_every_tangent_and_length() {
     for case in poses() {
         let m = measurements(&case.pose, &settings("none", "all")).unwrap();
-        let shape = reconstruct(&m, &ReconstructOptions::default()).unwrap();
+        let shape = reconstruct(&m, &exact()).unwrap();
         assert_eq!(
             shape.report.status,
             Status::Converged,
@@ -145,7 +156,7 @@ fn fusion_converges_or_says_why_not() {
             let Ok(m) = measurements(&case.pose, &settings(subset, "all")) else {
                 continue;
             };
-            match reconstruct(&m, &ReconstructOptions::default()) {
+            match reconstruct(&m, &exact()) {
                 Err(Error::ChordTooLong { .. }) => assert_eq!(case.name, "planar_s_neg_pos"),
                 Err(e) => panic!("{} P{subset}: {e}", case.name),
                 Ok(shape) => {

@@ -5,10 +5,13 @@
 //! Pythagorean-hodograph (PH) curves whose arc lengths are exact.
 //!
 //! `N` segments of known lengths join `N + 1` knots, numbered `0..=N` from the base in this
-//! API (the paper and every message number them from 1). The backbone is the spline of least
-//! bending energy (the paper's eq. 13) that has every segment at its length and agrees with
-//! the sensors: positions only, tangents only, or both with any markers occluded. See
-//! `shared/docs/method.md` for the formulation and the paper's errors that are corrected here.
+//! API (the paper and every message number them from 1). The backbone keeps every segment at
+//! its length and agrees with the sensors: positions only, tangents only, or both with any
+//! markers occluded. Two estimators ([`Estimator`]): **exact**, the spline of least bending
+//! energy (the paper's eq. 13) meeting every measurement as a hard constraint, and the
+//! default **noise-aware** estimate, which weighs each measurement by its noise with the
+//! bending energy as a prior and so never becomes infeasible. See `shared/docs/method.md`
+//! for the formulation and the paper's errors that are corrected here.
 //!
 //! **Units.** Lengths and positions in millimetres (`_mm`), angles in degrees where named
 //! `_deg`, tangents as unit vectors, all in one measurement frame with the base at its
@@ -16,7 +19,7 @@
 //!
 //! ```
 //! use nalgebra::Vector3;
-//! use phshape::{reconstruct, Measurements, ReconstructOptions, Status};
+//! use phshape::{reconstruct, Estimator, Measurements, ReconstructOptions, Status};
 //!
 //! // Two 100 mm segments; markers at the base, the middle knot and the tip of a quarter
 //! // circle.
@@ -26,9 +29,14 @@
 //!     .with_position(0, on_arc(0.0))?
 //!     .with_position(1, on_arc(100.0))?
 //!     .with_position(2, on_arc(200.0))?;
-//! let shape = reconstruct(&measurements, &ReconstructOptions::default())?;
+//! // Exact data: every measurement as a hard constraint.
+//! let exact = ReconstructOptions { estimator: Estimator::Exact, ..Default::default() };
+//! let shape = reconstruct(&measurements, &exact)?;
 //! assert_eq!(shape.report.status, Status::Converged);
 //! assert!((shape.spline.knot_position_mm(2) - on_arc(200.0)).norm() < 1e-8);
+//! // The default, noise-aware estimate (1 mm markers) meets them to well within the noise.
+//! let estimate = reconstruct(&measurements, &ReconstructOptions::default())?;
+//! assert!(estimate.report.max_position_residual_mm < 0.1);
 //! assert!((shape.spline.total_length_mm() - 200.0).abs() < 1e-8);
 //! # Ok::<(), phshape::Error>(())
 //! ```

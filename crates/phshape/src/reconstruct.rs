@@ -25,15 +25,20 @@ pub enum ModeChoice {
 }
 
 /// How measurements enter the problem.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Estimator {
     /// Every used measurement is a hard equality constraint (the paper's formulation,
     /// corrected). For exact data; noisy chords and over-determined fusion are infeasible.
-    #[default]
     Exact,
     /// Segment lengths hard, measurements as residuals whitened by their noise, the bending
-    /// energy as a prior (method note 3.3): always feasible.
+    /// energy as a prior (method note 3.3): always feasible. The default.
     NoiseAware(NoiseModel),
+}
+
+impl Default for Estimator {
+    fn default() -> Self {
+        Estimator::NoiseAware(NoiseModel::default())
+    }
 }
 
 impl Estimator {

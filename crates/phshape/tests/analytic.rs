@@ -4,11 +4,15 @@
 use nalgebra::{Complex, Rotation3, Unit, Vector3};
 use phshape::constraints::bending_energy;
 use phshape::layout::{Layout, Mode};
-use phshape::{reconstruct, Error, Measurements, ModeChoice, PhSpline, ReconstructOptions, Status};
+use phshape::{
+    reconstruct, Error, Estimator, Measurements, ModeChoice, PhSpline, ReconstructOptions, Status,
+};
 
+/// Exact constraints: these tests check that every measurement is met to tolerance.
 fn options(mode: ModeChoice) -> ReconstructOptions {
     ReconstructOptions {
         mode,
+        estimator: Estimator::Exact,
         ..ReconstructOptions::default()
     }
 }
@@ -89,7 +93,7 @@ fn a_straight_rod_from_tangents_alone_is_exact() {
         .unwrap()
         .with_tangent(3, Vector3::x())
         .unwrap();
-    let shape = reconstruct(&m, &ReconstructOptions::default()).unwrap();
+    let shape = reconstruct(&m, &options(ModeChoice::Auto)).unwrap();
     assert_eq!(shape.report.status, Status::Converged);
     assert!((shape.spline.knot_position_mm(3) - Vector3::new(525.0, 0.0, 0.0)).norm() < 1e-9);
 }
@@ -303,7 +307,7 @@ fn invalid_input_gives_typed_errors_naming_the_place() {
         .unwrap()
         .with_position(2, Vector3::new(200.5, 0.0, 0.0))
         .unwrap();
-    let err = reconstruct(&too_long, &ReconstructOptions::default()).unwrap_err();
+    let err = reconstruct(&too_long, &options(ModeChoice::Auto)).unwrap_err();
     assert!(
         matches!(
             err,
@@ -322,7 +326,7 @@ fn invalid_input_gives_typed_errors_naming_the_place() {
         .unwrap()
         .with_position(2, Vector3::new(201.0, 0.0, 0.0))
         .unwrap();
-    let err = reconstruct(&gap, &ReconstructOptions::default()).unwrap_err();
+    let err = reconstruct(&gap, &options(ModeChoice::Auto)).unwrap_err();
     assert!(err.to_string().starts_with("segments 1 to 2:"), "{err}");
     // Non-planar data in the forced planar mode.
     let bent = Measurements::new(vec![100.0])
@@ -342,7 +346,7 @@ fn invalid_input_gives_typed_errors_naming_the_place() {
 #[test]
 fn lengths_alone_give_a_converged_straight_rod() {
     let m = Measurements::new(vec![50.0, 70.0]).unwrap();
-    let shape = reconstruct(&m, &ReconstructOptions::default()).unwrap();
+    let shape = reconstruct(&m, &options(ModeChoice::Auto)).unwrap();
     assert_eq!(shape.report.status, Status::Converged, "{}", shape.report);
     assert!((shape.spline.total_length_mm() - 120.0).abs() < 1e-9);
     assert!(shape.report.cost < 1e-12);

@@ -2,7 +2,9 @@
 
 use crate::pose::{interpolate, PoseFile};
 use crate::spec::KnotSpec;
-use phshape::{reconstruct, shape_errors, Measurements, ModeChoice, ReconstructOptions};
+use phshape::{
+    reconstruct, shape_errors, Estimator, Measurements, ModeChoice, NoiseModel, ReconstructOptions,
+};
 use serde::Serialize;
 
 /// What `reconstruct` does with each pose.
@@ -14,10 +16,44 @@ pub struct Settings {
     pub tangents: KnotSpec,
     /// Output points uniform in arc length.
     pub samples: usize,
-    /// Hard constraints for every used measurement.
+    /// Hard constraints for every used measurement (else the noise-aware estimate).
     pub exact: bool,
     /// Curve model.
     pub mode: ModeChoice,
+    /// Marker noise for the noise-aware estimate, mm (default 1).
+    pub sigma_position_mm: Option<f64>,
+    /// IMU noise for the noise-aware estimate, degrees (default 2.5).
+    pub sigma_tangent_deg: Option<f64>,
+}
+
+impl Settings {
+    /// The estimator these settings ask for; errors name a bad sigma.
+    pub fn estimator(&self) -> anyhow::Result<Estimator> {
+        if self.exact {
+            return Ok(Estimator::Exact);
+        }
+        let mut noise = NoiseModel::default();
+        for (flag, value, target) in [
+            (
+                "--sigma-position-mm",
+                self.sigma_position_mm,
+                &mut noise.sigma_position_mm,
+            ),
+            (
+                "--sigma-tangent-deg",
+                self.sigma_tangent_deg,
+                &mut noise.sigma_tangent_deg,
+            ),
+        ] {
+            if let Some(v) = value {
+                if !(v.is_finite() && v > 0.0) {
+                    anyhow::bail!("{flag}: {v} is not a positive number");
+                }
+                *target = v;
+            }
+        }
+        Ok(Estimator::NoiseAware(noise))
+    }
 }
 
 /// Knot data of a result.
@@ -45,8 +81,13 @@ pub struct SamplesOut {
 pub struct ReportOut {
     /// Newton iterations.
     pub iterations: usize,
-    /// Largest length or position residual, mm.
+    /// `"exact"` or `"noise_aware"`.
+    pub estimator: &'static str,
+    /// Largest violation of a hard constraint (lengths; with `--exact` also the displacements
+    /// between seen knots), mm.
     pub max_constraint_residual: f64,
+    /// Largest distance between a seen knot and its measured position, mm.
+    pub max_position_residual: f64,
     /// Largest tangent residual, degrees.
     pub max_tangent_residual_deg: f64,
     /// Bending energy (eq. 13), mm.
@@ -174,11 +215,9 @@ fn run_parsed(pose: &PoseFile, settings: &Settings) -> anyhow::Result<PoseResult
     let ground_truth = pose.ground_truth()?;
     let options = ReconstructOptions {
         mode: settings.mode,
+        estimator: settings.estimator()?,
         ..ReconstructOptions::default()
     };
-    // Until the noise-aware estimator exists every solve uses exact constraints, so
-    // `settings.exact` changes nothing yet.
-    let _ = settings.exact;
     let shape = reconstruct(&measurements, &options)?;
     let spline = &shape.spline;
     let n = spline.num_segments();
@@ -211,7 +250,9 @@ fn run_parsed(pose: &PoseFile, settings: &Settings) -> anyhow::Result<PoseResult
         }),
         report: Some(ReportOut {
             iterations: report.iterations,
+            estimator: report.estimator,
             max_constraint_residual: report.max_constraint_residual_mm,
+            max_position_residual: report.max_position_residual_mm,
             max_tangent_residual_deg: report.max_tangent_residual_deg,
             cost: report.cost,
             solve_time_us: report.solve_time.as_secs_f64() * 1e6,
