@@ -413,7 +413,8 @@ pub fn reconstruct(
             rejected_branch = false;
         }
     }
-    if rejected_branch && !plausible(&stage) {
+    let implausible = rejected_branch && !plausible(&stage);
+    if implausible && exact {
         // Only implausible exact solutions: report the smooth estimate as infeasible.
         stage.x.clone_from(&smooth_start);
         stage.report.termination = Termination::Infeasible;
@@ -421,10 +422,16 @@ pub fn reconstruct(
 
     let spline = spline_of(&stage.x);
     let (status, mut message) = status_and_message(&stage);
-    if rejected_branch && status != Status::Converged {
-        message = format!(
-            "the exact constraints are met only by shapes with a loop or cusp (elastic energy over {BRANCH_ENERGY_FACTOR} times the smooth estimate's); the smooth estimate is returned"
-        );
+    if implausible {
+        message = if exact {
+            format!(
+                "the exact constraints are met only by shapes with a loop or cusp (elastic energy over {BRANCH_ENERGY_FACTOR} times the smooth estimate's); the smooth estimate is returned"
+            )
+        } else {
+            format!(
+                "the estimate bends far more than the data suggest (elastic energy over {BRANCH_ENERGY_FACTOR} times the smooth estimate's, maybe a loop): check the sensors"
+            )
+        };
     }
     let report = Report {
         status,
