@@ -378,9 +378,11 @@ pub fn reconstruct(
     iterations += stage.report.iterations;
     history.extend_from_slice(&stage.history);
     let over_determined = stage.problem.num_constraints() > stage.problem.degrees_of_freedom();
+    let first_plausible = plausible(&stage);
+    // A converged solution (of the first solve or of a restart) was rejected as a loop.
     let mut rejected_branch =
-        stage.report.termination == Termination::Converged && !plausible(&stage);
-    if !plausible(&stage) && !over_determined {
+        stage.report.termination == Termination::Converged && !first_plausible;
+    if !first_plausible && !over_determined {
         // The smooth start did not lead to a plausible solution: try the other branches and
         // keep the plausible solution of least elastic energy.
         let restart_options = SolverOptions {
@@ -413,7 +415,8 @@ pub fn reconstruct(
             rejected_branch = false;
         }
     }
-    let implausible = rejected_branch && !plausible(&stage);
+    // Still rejected: no restart found a plausible solution.
+    let implausible = rejected_branch;
     if implausible && exact {
         // Only implausible exact solutions: report the smooth estimate as infeasible.
         stage.x.clone_from(&smooth_start);

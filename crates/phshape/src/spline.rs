@@ -177,7 +177,9 @@ impl PhSpline {
     /// 16-point Gauss-Legendre quadrature per segment in the parameter
     /// (`ds = sigma dt`; the integrand is rational, so this is accurate, not exact).
     pub fn elastic_energy(&self) -> f64 {
-        let rule = crate::quadrature::GaussLegendre::new(16);
+        static RULE: std::sync::OnceLock<crate::quadrature::GaussLegendre> =
+            std::sync::OnceLock::new();
+        let rule = RULE.get_or_init(|| crate::quadrature::GaussLegendre::new(16));
         self.segments
             .iter()
             .map(|segment| {

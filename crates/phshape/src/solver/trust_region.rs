@@ -200,6 +200,32 @@ fn normal_step(
     cauchy + diff * s
 }
 
+/// The Newton step of `min r0^T t + t^T W t / 2` on the null space of `A`, from one LU of
+/// `[[W, A^T], [A, 0]]`, when it lies within `radius` and the curvature along it is positive
+/// (the common case near a solution); `None` otherwise, for Steihaug's method to take over.
+fn newton_tangential_step(
+    hessian: &DMatrix<f64>,
+    linear: &DVector<f64>,
+    null_space: &NullSpace,
+    radius: f64,
+) -> Option<DVector<f64>> {
+    let n = linear.len();
+    let rows = null_space.a.nrows();
+    let mut kkt = DMatrix::zeros(n + rows, n + rows);
+    kkt.view_mut((0, 0), (n, n)).copy_from(hessian);
+    kkt.view_mut((n, 0), (rows, n)).copy_from(&null_space.a);
+    kkt.view_mut((0, n), (n, rows))
+        .copy_from(&null_space.a.transpose());
+    let mut rhs = DVector::zeros(n + rows);
+    rhs.rows_mut(0, n).copy_from(&-linear);
+    let solution = kkt.lu().solve(&rhs)?;
+    let t = solution.rows(0, n).into_owned();
+    let curvature = t.dot(&(hessian * &t));
+    let finite = t.iter().all(|v| v.is_finite());
+    let descent = linear.dot(&t) < 0.0 || t.norm() == 0.0;
+    (finite && descent && curvature > 0.0 && t.norm() <= radius).then_some(t)
+}
+
 /// Steihaug's projected CG for `min r0^T t + t^T W t / 2` on the null space within `radius`.
 fn tangential_step(
     hessian: &DMatrix<f64>,
@@ -454,7 +480,8 @@ pub fn solve<P: Problem>(
         );
         let linear = &ws.gradient + &ws.hessian * &v;
         let t_radius = (radius * radius - v.norm_squared()).max(0.0).sqrt();
-        let t = tangential_step(&ws.hessian, &linear, &null_space, t_radius);
+        let t = newton_tangential_step(&ws.hessian, &linear, &null_space, t_radius)
+            .unwrap_or_else(|| tangential_step(&ws.hessian, &linear, &null_space, t_radius));
         let d = &v + &t;
 
         // Merit f + nu |c| and the predicted reduction of its model.
