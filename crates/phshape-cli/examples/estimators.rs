@@ -9,7 +9,7 @@
 
 use phshape::{reconstruct, shape_errors, Estimator, NoiseModel, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
-use phshape_cli::noise::{perturbed, UniformNoise};
+use phshape::study::noise::{perturbed, SensorNoise};
 use phshape_cli::pose::{interpolate, PoseFile};
 use rand::SeedableRng;
 
@@ -72,10 +72,7 @@ fn main() -> anyhow::Result<()> {
                         let m = if noisy {
                             perturbed(
                                 &clean,
-                                &UniformNoise {
-                                    position_mm: 3.0,
-                                    tangent_deg: 5.0,
-                                },
+                                &SensorNoise::uniform(3.0, 5.0),
                                 &mut rng,
                             )
                         } else {

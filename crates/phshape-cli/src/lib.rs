@@ -2,6 +2,5 @@
 //! per subcommand. `main.rs` only parses arguments and maps results to exit codes.
 
 pub mod commands;
-pub mod noise;
 pub mod pose;
 pub mod spec;

@@ -5,7 +5,7 @@ mod common;
 
 use phshape::{reconstruct, shape_errors, ModeChoice, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
-use phshape_cli::noise::{perturbed, UniformNoise};
+use phshape::study::noise::{perturbed, SensorNoise};
 use phshape_cli::pose::{interpolate, PoseFile};
 use rand::SeedableRng;
 
@@ -83,10 +83,7 @@ fn exact_data_always_converge_and_stay_accurate() {
 /// at most 2.9 mm, IMU only up to 17 mm (a 5 degree tilt at the base swings the tip).
 #[test]
 fn noisy_data_never_fail() {
-    let noise = UniformNoise {
-        position_mm: 3.0,
-        tangent_deg: 5.0,
-    };
+    let noise = SensorNoise::uniform(3.0, 5.0);
     let mut rng = rand::rngs::StdRng::seed_from_u64(2026);
     for_each_case(|positions, tangents, m, pose| {
         let name = pose.name.as_deref().unwrap();

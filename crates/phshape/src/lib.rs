@@ -53,13 +53,14 @@ mod problem;
 pub mod quadratic;
 pub mod quadrature;
 mod reconstruct;
+pub mod study;
 pub mod solver;
 pub mod spline;
 
 pub use error::Error;
 pub use layout::Mode;
 pub use measurements::Measurements;
-pub use metrics::{shape_errors, ShapeErrors};
+pub use metrics::{deviation, shape_errors, ShapeErrors};
 pub use ph::PhQuintic;
 pub use problem::{ConstraintKind, NoiseModel};
 pub use reconstruct::{

@@ -50,3 +50,20 @@ pub fn shape_errors(
         max_mm,
     })
 }
+
+/// The deviation of `other` from `reference` (the paper's `e^R`): RMS distance at equal arc
+/// length over `stations` points uniform in the reference's arc length, and the distance
+/// between the two tips.
+///
+/// # Panics
+/// If `stations < 2`.
+pub fn deviation(reference: &PhSpline, other: &PhSpline, stations: usize) -> ShapeErrors {
+    assert!(stations >= 2, "a deviation needs at least two stations");
+    let samples: Vec<(f64, Vector3<f64>)> = reference
+        .sample_uniform(stations)
+        .into_iter()
+        .map(|p| (p.arc_length_mm, p.position_mm))
+        .collect();
+    let tip = reference.knot_position_mm(reference.num_segments());
+    shape_errors(other, &samples, tip).expect("at least two stations")
+}
