@@ -2,5 +2,6 @@
 //! per subcommand. `main.rs` only parses arguments and maps results to exit codes.
 
 pub mod commands;
+pub mod plot;
 pub mod pose;
 pub mod spec;

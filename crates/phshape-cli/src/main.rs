@@ -32,8 +32,69 @@ enum ModeArg {
     Spatial,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum NoiseArg {
+    Uniform,
+    Gaussian,
+}
+
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// Monte Carlo robustness to marker noise (vision only) and IMU noise (IMU only), in the
+    /// protocol of the paper's Tables I and II and Figs. 4 and 5.
+    #[command(after_help = "Example:\n  phshape study robustness ../shared/data/elastica/planar_*.json --samples 100 --seed 1\n\nNoise: markers uniform in [-a, a] mm per coordinate (or Gaussian with sigma a); tangents tilted about a random perpendicular axis by an angle uniform in [0, max] deg (or |N(0, max)|). The base marker stays exact unless --perturb-base. e^R is the deviation from the noise-free reconstruction; with ground truth in the pose, the error against it too. Writes robustness.md, robustness.csv and one SVG figure per pose and noise kind into --out.")]
+    Robustness {
+        /// Pose files (.json).
+        #[arg(required = true)]
+        poses: Vec<PathBuf>,
+        /// Marker noise amplitude per coordinate, mm.
+        #[arg(long, default_value_t = 3.0)]
+        position_noise_mm: f64,
+        /// IMU tangent noise amplitude, degrees.
+        #[arg(long, default_value_t = 5.0)]
+        tangent_noise_deg: f64,
+        /// Monte Carlo samples per pose and noise kind.
+        #[arg(long, default_value_t = 100)]
+        samples: usize,
+        /// Seed: the same seed gives the same results on any number of threads.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Noise distribution.
+        #[arg(long, value_enum, default_value = "uniform")]
+        noise: NoiseArg,
+        /// Perturb the base marker too (it moves the anchor).
+        #[arg(long)]
+        perturb_base: bool,
+        /// Exact constraints (the paper's method) instead of the noise-aware estimate.
+        #[arg(long)]
+        exact: bool,
+        /// Folder for the CSV table and the figures.
+        #[arg(long, default_value = "phshape-study")]
+        out: PathBuf,
+    },
+    /// Every IMU with every subset of at least two markers, IMU only and vision only, against
+    /// the ground truth: the paper's Table III and Fig. 6.
+    #[command(after_help = "Example:\n  phshape study occlusion ../shared/data/elastica/planar_c_pos.json\n\nWrites occlusion.md, occlusion.csv and one SVG figure per pose into --out.")]
+    Occlusion {
+        /// Pose files (.json) with ground truth.
+        #[arg(required = true)]
+        poses: Vec<PathBuf>,
+        /// Exact constraints (the paper's method) instead of the noise-aware estimate.
+        #[arg(long)]
+        exact: bool,
+        /// Folder for the CSV table and the figures.
+        #[arg(long, default_value = "phshape-study")]
+        out: PathBuf,
+    },
+}
+
 #[derive(Subcommand)]
 enum Command {
+    /// Robustness and occlusion studies (the paper's Tables I-III and Figs. 4-6).
+    Study {
+        #[command(subcommand)]
+        study: StudyCommand,
+    },
     /// Reconstruct the backbone of each pose in a file or stream.
     #[command(
         after_help = "Example:\n  phshape reconstruct ../shared/data/elastica/planar_c_pos.json --positions 1,2,4 --tangents none\n\nExit codes: 0 every pose was read, 2 some pose was invalid input, 1 an internal failure."
@@ -125,9 +186,38 @@ fn reconstruct(input: &str, settings: &Settings, output: Option<&PathBuf>) -> an
     Ok(!any_invalid)
 }
 
+fn run_study(study: StudyCommand) -> anyhow::Result<bool> {
+    use phshape_cli::commands::study;
+    let report = match study {
+        StudyCommand::Robustness { poses, position_noise_mm, tangent_noise_deg, samples, seed, noise, perturb_base, exact, out } => {
+            for (flag, value) in [("--position-noise-mm", position_noise_mm), ("--tangent-noise-deg", tangent_noise_deg)] {
+                anyhow::ensure!(value.is_finite() && value >= 0.0, "{flag}: {value} is not a non-negative number");
+            }
+            let settings = study::RobustnessSettings {
+                position_noise_mm,
+                tangent_noise_deg,
+                samples,
+                seed,
+                noise: match noise {
+                    NoiseArg::Uniform => phshape::study::noise::NoiseKind::Uniform,
+                    NoiseArg::Gaussian => phshape::study::noise::NoiseKind::Gaussian,
+                },
+                perturb_base,
+                exact,
+                out,
+            };
+            study::robustness(&poses, &settings)?
+        }
+        StudyCommand::Occlusion { poses, exact, out } => study::occlusion(&poses, exact, &out)?,
+    };
+    print!("{report}");
+    Ok(true)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
+        Command::Study { study } => run_study(study),
         Command::Reconstruct {
             input,
             positions,

@@ -1,3 +1,4 @@
 //! One module per `phshape` subcommand.
 
 pub mod reconstruct;
+pub mod study;

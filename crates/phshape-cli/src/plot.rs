@@ -1,0 +1,237 @@
+//! Figures as SVG, written by hand: backbones in orthogonal projections with equal axis
+//! scales, millimetre axes, a legend. SVG text is drawn by the viewer, so no font has to be
+//! installed where phshape runs.
+
+use nalgebra::Vector3;
+use std::fmt::Write;
+
+/// One polyline of a figure.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Points, mm.
+    pub points: Vec<Vector3<f64>>,
+    /// SVG color.
+    pub color: &'static str,
+    /// Stroke width, px.
+    pub width: f64,
+    /// Stroke opacity.
+    pub opacity: f64,
+    /// Dashed stroke.
+    pub dashed: bool,
+    /// Draw a dot at every point (knots).
+    pub markers: bool,
+    /// Legend entry.
+    pub label: Option<String>,
+}
+
+impl Series {
+    /// A solid line.
+    pub fn line(points: Vec<Vector3<f64>>, color: &'static str, width: f64) -> Self {
+        Self { points, color, width, opacity: 1.0, dashed: false, markers: false, label: None }
+    }
+
+    /// With a legend entry.
+    pub fn labelled(mut self, label: impl Into<String>) -> Self {
+        self.label = Some(label.into());
+        self
+    }
+}
+
+/// A figure: one panel (x-y) for planar data, two (x-y and x-z) for spatial data.
+#[derive(Clone, Debug)]
+pub struct Figure {
+    /// Title above the panels.
+    pub title: String,
+    /// The curves, drawn in order.
+    pub series: Vec<Series>,
+    /// Whether to add the x-z projection.
+    pub spatial: bool,
+}
+
+const PANEL_W: f64 = 520.0;
+const PANEL_H: f64 = 400.0;
+const MARGIN_L: f64 = 70.0;
+const MARGIN_B: f64 = 50.0;
+const MARGIN_T: f64 = 50.0;
+const MARGIN_R: f64 = 20.0;
+
+/// A "nice" tick step (1, 2 or 5 times a power of ten) for a range.
+fn tick_step(range: f64) -> f64 {
+    let raw = (range / 6.0).max(1e-9);
+    let power = 10f64.powf(raw.log10().floor());
+    let mantissa = raw / power;
+    power
+        * if mantissa <= 1.0 {
+            1.0
+        } else if mantissa <= 2.0 {
+            2.0
+        } else if mantissa <= 5.0 {
+            5.0
+        } else {
+            10.0
+        }
+}
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names: (&str, &str)) {
+    let pick = |p: &Vector3<f64>| (p[axes.0], p[axes.1]);
+    let points = figure.series.iter().flat_map(|s| s.points.iter().map(pick));
+    let (mut min_x, mut max_x, mut min_y, mut max_y) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for (x, y) in points {
+        min_x = min_x.min(x);
+        max_x = max_x.max(x);
+        min_y = min_y.min(y);
+        max_y = max_y.max(y);
+    }
+    if !min_x.is_finite() {
+        (min_x, max_x, min_y, max_y) = (0.0, 1.0, 0.0, 1.0);
+    }
+    // Equal scales on both axes, 6 % padding.
+    let span = (max_x - min_x).max(max_y - min_y).max(1.0) * 1.06;
+    let (cx, cy) = (0.5 * (min_x + max_x), 0.5 * (min_y + max_y));
+    let (plot_w, plot_h) = (PANEL_W - MARGIN_L - MARGIN_R, PANEL_H - MARGIN_T - MARGIN_B);
+    let scale = (plot_w / span).min(plot_h / span);
+    let (half_w, half_h) = (0.5 * plot_w / scale, 0.5 * plot_h / scale);
+    let (lo_x, hi_x, lo_y, hi_y) = (cx - half_w, cx + half_w, cy - half_h, cy + half_h);
+    let to_px = |x: f64, y: f64| (x0 + MARGIN_L + (x - lo_x) * scale, MARGIN_T + (hi_y - y) * scale);
+    let left = x0 + MARGIN_L;
+    let _ = write!(out, r##"<rect x="{left:.1}" y="{MARGIN_T:.1}" width="{plot_w:.1}" height="{plot_h:.1}" fill="white" stroke="#444"/>"##);
+    let step = tick_step(hi_x - lo_x);
+    let mut tick = (lo_x / step).ceil() * step;
+    while tick <= hi_x {
+        let (px, _) = to_px(tick, lo_y);
+        let _ = write!(
+            out,
+            r##"<line x1="{px:.1}" y1="{MARGIN_T:.1}" x2="{px:.1}" y2="{:.1}" stroke="#e4e4e4"/><text x="{px:.1}" y="{:.1}" font-size="12" text-anchor="middle">{}</text>"##,
+            MARGIN_T + plot_h,
+            MARGIN_T + plot_h + 16.0,
+            tick.round()
+        );
+        tick += step;
+    }
+    let mut tick = (lo_y / step).ceil() * step;
+    while tick <= hi_y {
+        let (_, py) = to_px(lo_x, tick);
+        let _ = write!(
+            out,
+            r##"<line x1="{left:.1}" y1="{py:.1}" x2="{:.1}" y2="{py:.1}" stroke="#e4e4e4"/><text x="{:.1}" y="{:.1}" font-size="12" text-anchor="end">{}</text>"##,
+            left + plot_w,
+            left - 6.0,
+            py + 4.0,
+            tick.round()
+        );
+        tick += step;
+    }
+    let _ = write!(
+        out,
+        r##"<text x="{:.1}" y="{:.1}" font-size="13" text-anchor="middle">{} (mm)</text><text x="{:.1}" y="{:.1}" font-size="13" text-anchor="middle" transform="rotate(-90 {:.1} {:.1})">{} (mm)</text>"##,
+        left + 0.5 * plot_w,
+        PANEL_H - 12.0,
+        names.0,
+        x0 + 18.0,
+        MARGIN_T + 0.5 * plot_h,
+        x0 + 18.0,
+        MARGIN_T + 0.5 * plot_h,
+        names.1
+    );
+    for s in &figure.series {
+        if s.points.is_empty() {
+            continue;
+        }
+        let path: Vec<String> = s
+            .points
+            .iter()
+            .map(|p| {
+                let (x, y) = pick(p);
+                let (px, py) = to_px(x, y);
+                format!("{px:.2},{py:.2}")
+            })
+            .collect();
+        let dash = if s.dashed { r#" stroke-dasharray="6 4""# } else { "" };
+        if s.markers {
+            for p in &s.points {
+                let (x, y) = pick(p);
+                let (px, py) = to_px(x, y);
+                let _ = write!(out, r#"<circle cx="{px:.2}" cy="{py:.2}" r="3.5" fill="{}" fill-opacity="{}"/>"#, s.color, s.opacity);
+            }
+        } else {
+            let _ = write!(
+                out,
+                r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="{}" stroke-opacity="{}"{dash}/>"#,
+                path.join(" "),
+                s.color,
+                s.width,
+                s.opacity
+            );
+        }
+    }
+}
+
+/// The figure as an SVG document.
+pub fn render_svg(figure: &Figure) -> String {
+    let panels = if figure.spatial { 2 } else { 1 };
+    let width = PANEL_W * panels as f64;
+    let height = PANEL_H + 24.0 * figure.series.iter().filter(|s| s.label.is_some()).count() as f64 + 10.0;
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/><text x="{:.1}" y="26" font-size="16" text-anchor="middle">{}</text>"#,
+        width / 2.0,
+        escape(&figure.title)
+    );
+    panel(&mut out, figure, 0.0, (0, 1), ("x", "y"));
+    if figure.spatial {
+        panel(&mut out, figure, PANEL_W, (0, 2), ("x", "z"));
+    }
+    let mut y = PANEL_H + 14.0;
+    for s in figure.series.iter().filter(|s| s.label.is_some()) {
+        let dash = if s.dashed { r#" stroke-dasharray="6 4""# } else { "" };
+        let _ = write!(
+            out,
+            r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{}" stroke-width="{}" stroke-opacity="{}"{dash}/><text x="{:.1}" y="{:.1}" font-size="13">{}</text>"#,
+            MARGIN_L,
+            MARGIN_L + 30.0,
+            s.color,
+            s.width.max(2.0),
+            s.opacity.max(0.6),
+            MARGIN_L + 38.0,
+            y + 4.0,
+            escape(s.label.as_deref().unwrap_or_default())
+        );
+        y += 24.0;
+    }
+    out.push_str("</svg>\n");
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_panels_series_and_legend() {
+        let curve: Vec<Vector3<f64>> = (0..10).map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, i as f64)).collect();
+        let figure = Figure {
+            title: "a <test>".into(),
+            series: vec![Series::line(curve.clone(), "black", 2.0).labelled("truth"), Series { markers: true, ..Series::line(curve, "red", 1.0) }],
+            spatial: true,
+        };
+        let svg = render_svg(&figure);
+        assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"));
+        assert!(svg.contains("a &lt;test&gt;"));
+        assert_eq!(svg.matches("<polyline").count(), 2, "one curve in each of two panels");
+        assert_eq!(svg.matches("<circle").count(), 20);
+        assert!(svg.contains("x (mm)") && svg.contains("z (mm)") && svg.contains(">truth<"));
+        assert!(!svg.contains("NaN"));
+    }
+
+    #[test]
+    fn tick_steps_are_nice() {
+        assert_eq!(tick_step(525.0), 100.0);
+        assert_eq!(tick_step(60.0), 10.0);
+        assert_eq!(tick_step(9.0), 2.0);
+    }
+}
