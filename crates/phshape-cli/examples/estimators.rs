@@ -7,9 +7,9 @@
 //! cargo run --release -p phshape-cli --example estimators [ELASTICA_DIR] [TRIALS]
 //! ```
 
+use phshape::study::noise::{perturbed, SensorNoise};
 use phshape::{reconstruct, shape_errors, Estimator, NoiseModel, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
-use phshape::study::noise::{perturbed, SensorNoise};
 use phshape_cli::pose::{interpolate, PoseFile};
 use rand::SeedableRng;
 
@@ -70,11 +70,7 @@ fn main() -> anyhow::Result<()> {
                     let mut rms: Vec<f64> = Vec::new();
                     for _ in 0..runs {
                         let m = if noisy {
-                            perturbed(
-                                &clean,
-                                &SensorNoise::uniform(3.0, 5.0),
-                                &mut rng,
-                            )
+                            perturbed(&clean, &SensorNoise::uniform(3.0, 5.0), &mut rng)
                         } else {
                             clean.clone()
                         };

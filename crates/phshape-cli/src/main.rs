@@ -42,7 +42,9 @@ enum NoiseArg {
 enum StudyCommand {
     /// Monte Carlo robustness to marker noise (vision only) and IMU noise (IMU only), in the
     /// protocol of the paper's Tables I and II and Figs. 4 and 5.
-    #[command(after_help = "Example:\n  phshape study robustness ../shared/data/elastica/planar_*.json --samples 100 --seed 1\n\nNoise: markers uniform in [-a, a] mm per coordinate (or Gaussian with sigma a); tangents tilted about a random perpendicular axis by an angle uniform in [0, max] deg (or |N(0, max)|). The base marker stays exact unless --perturb-base. e^R is the deviation from the noise-free reconstruction; with ground truth in the pose, the error against it too. Writes robustness.md, robustness.csv and one SVG figure per pose and noise kind into --out.")]
+    #[command(
+        after_help = "Example:\n  phshape study robustness ../shared/data/elastica/planar_*.json --samples 100 --seed 1\n\nNoise: markers uniform in [-a, a] mm per coordinate (or Gaussian with sigma a); tangents tilted about a random perpendicular axis by an angle uniform in [0, max] deg (or |N(0, max)|). The base marker stays exact unless --perturb-base. e^R is the deviation from the noise-free reconstruction; with ground truth in the pose, the error against it too. Writes robustness.md, robustness.csv and one SVG figure per pose and noise kind into --out."
+    )]
     Robustness {
         /// Pose files (.json).
         #[arg(required = true)]
@@ -74,7 +76,9 @@ enum StudyCommand {
     },
     /// Every IMU with every subset of at least two markers, IMU only and vision only, against
     /// the ground truth: the paper's Table III and Fig. 6.
-    #[command(after_help = "Example:\n  phshape study occlusion ../shared/data/elastica/planar_c_pos.json\n\nWrites occlusion.md, occlusion.csv and one SVG figure per pose into --out.")]
+    #[command(
+        after_help = "Example:\n  phshape study occlusion ../shared/data/elastica/planar_c_pos.json\n\nWrites occlusion.md, occlusion.csv and one SVG figure per pose into --out."
+    )]
     Occlusion {
         /// Pose files (.json) with ground truth.
         #[arg(required = true)]
@@ -189,9 +193,25 @@ fn reconstruct(input: &str, settings: &Settings, output: Option<&PathBuf>) -> an
 fn run_study(study: StudyCommand) -> anyhow::Result<bool> {
     use phshape_cli::commands::study;
     let report = match study {
-        StudyCommand::Robustness { poses, position_noise_mm, tangent_noise_deg, samples, seed, noise, perturb_base, exact, out } => {
-            for (flag, value) in [("--position-noise-mm", position_noise_mm), ("--tangent-noise-deg", tangent_noise_deg)] {
-                anyhow::ensure!(value.is_finite() && value >= 0.0, "{flag}: {value} is not a non-negative number");
+        StudyCommand::Robustness {
+            poses,
+            position_noise_mm,
+            tangent_noise_deg,
+            samples,
+            seed,
+            noise,
+            perturb_base,
+            exact,
+            out,
+        } => {
+            for (flag, value) in [
+                ("--position-noise-mm", position_noise_mm),
+                ("--tangent-noise-deg", tangent_noise_deg),
+            ] {
+                anyhow::ensure!(
+                    value.is_finite() && value >= 0.0,
+                    "{flag}: {value} is not a non-negative number"
+                );
             }
             let settings = study::RobustnessSettings {
                 position_noise_mm,

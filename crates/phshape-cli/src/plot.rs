@@ -27,7 +27,15 @@ pub struct Series {
 impl Series {
     /// A solid line.
     pub fn line(points: Vec<Vector3<f64>>, color: &'static str, width: f64) -> Self {
-        Self { points, color, width, opacity: 1.0, dashed: false, markers: false, label: None }
+        Self {
+            points,
+            color,
+            width,
+            opacity: 1.0,
+            dashed: false,
+            markers: false,
+            label: None,
+        }
     }
 
     /// With a legend entry.
@@ -73,13 +81,20 @@ fn tick_step(range: f64) -> f64 {
 }
 
 fn escape(text: &str) -> String {
-    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names: (&str, &str)) {
     let pick = |p: &Vector3<f64>| (p[axes.0], p[axes.1]);
     let points = figure.series.iter().flat_map(|s| s.points.iter().map(pick));
-    let (mut min_x, mut max_x, mut min_y, mut max_y) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut min_x, mut max_x, mut min_y, mut max_y) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for (x, y) in points {
         min_x = min_x.min(x);
         max_x = max_x.max(x);
@@ -96,9 +111,17 @@ fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names
     let scale = (plot_w / span).min(plot_h / span);
     let (half_w, half_h) = (0.5 * plot_w / scale, 0.5 * plot_h / scale);
     let (lo_x, hi_x, lo_y, hi_y) = (cx - half_w, cx + half_w, cy - half_h, cy + half_h);
-    let to_px = |x: f64, y: f64| (x0 + MARGIN_L + (x - lo_x) * scale, MARGIN_T + (hi_y - y) * scale);
+    let to_px = |x: f64, y: f64| {
+        (
+            x0 + MARGIN_L + (x - lo_x) * scale,
+            MARGIN_T + (hi_y - y) * scale,
+        )
+    };
     let left = x0 + MARGIN_L;
-    let _ = write!(out, r##"<rect x="{left:.1}" y="{MARGIN_T:.1}" width="{plot_w:.1}" height="{plot_h:.1}" fill="white" stroke="#444"/>"##);
+    let _ = write!(
+        out,
+        r##"<rect x="{left:.1}" y="{MARGIN_T:.1}" width="{plot_w:.1}" height="{plot_h:.1}" fill="white" stroke="#444"/>"##
+    );
     let step = tick_step(hi_x - lo_x);
     let mut tick = (lo_x / step).ceil() * step;
     while tick <= hi_x {
@@ -150,12 +173,20 @@ fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names
                 format!("{px:.2},{py:.2}")
             })
             .collect();
-        let dash = if s.dashed { r#" stroke-dasharray="6 4""# } else { "" };
+        let dash = if s.dashed {
+            r#" stroke-dasharray="6 4""#
+        } else {
+            ""
+        };
         if s.markers {
             for p in &s.points {
                 let (x, y) = pick(p);
                 let (px, py) = to_px(x, y);
-                let _ = write!(out, r#"<circle cx="{px:.2}" cy="{py:.2}" r="3.5" fill="{}" fill-opacity="{}"/>"#, s.color, s.opacity);
+                let _ = write!(
+                    out,
+                    r#"<circle cx="{px:.2}" cy="{py:.2}" r="3.5" fill="{}" fill-opacity="{}"/>"#,
+                    s.color, s.opacity
+                );
             }
         } else {
             let _ = write!(
@@ -174,7 +205,8 @@ fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names
 pub fn render_svg(figure: &Figure) -> String {
     let panels = if figure.spatial { 2 } else { 1 };
     let width = PANEL_W * panels as f64;
-    let height = PANEL_H + 24.0 * figure.series.iter().filter(|s| s.label.is_some()).count() as f64 + 10.0;
+    let height =
+        PANEL_H + 24.0 * figure.series.iter().filter(|s| s.label.is_some()).count() as f64 + 10.0;
     let mut out = String::new();
     let _ = write!(
         out,
@@ -188,7 +220,11 @@ pub fn render_svg(figure: &Figure) -> String {
     }
     let mut y = PANEL_H + 14.0;
     for s in figure.series.iter().filter(|s| s.label.is_some()) {
-        let dash = if s.dashed { r#" stroke-dasharray="6 4""# } else { "" };
+        let dash = if s.dashed {
+            r#" stroke-dasharray="6 4""#
+        } else {
+            ""
+        };
         let _ = write!(
             out,
             r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{}" stroke-width="{}" stroke-opacity="{}"{dash}/><text x="{:.1}" y="{:.1}" font-size="13">{}</text>"#,
@@ -213,16 +249,28 @@ mod tests {
 
     #[test]
     fn renders_panels_series_and_legend() {
-        let curve: Vec<Vector3<f64>> = (0..10).map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, i as f64)).collect();
+        let curve: Vec<Vector3<f64>> = (0..10)
+            .map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, i as f64))
+            .collect();
         let figure = Figure {
             title: "a <test>".into(),
-            series: vec![Series::line(curve.clone(), "black", 2.0).labelled("truth"), Series { markers: true, ..Series::line(curve, "red", 1.0) }],
+            series: vec![
+                Series::line(curve.clone(), "black", 2.0).labelled("truth"),
+                Series {
+                    markers: true,
+                    ..Series::line(curve, "red", 1.0)
+                },
+            ],
             spatial: true,
         };
         let svg = render_svg(&figure);
         assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"));
         assert!(svg.contains("a &lt;test&gt;"));
-        assert_eq!(svg.matches("<polyline").count(), 2, "one curve in each of two panels");
+        assert_eq!(
+            svg.matches("<polyline").count(),
+            2,
+            "one curve in each of two panels"
+        );
         assert_eq!(svg.matches("<circle").count(), 20);
         assert!(svg.contains("x (mm)") && svg.contains("z (mm)") && svg.contains(">truth<"));
         assert!(!svg.contains("NaN"));

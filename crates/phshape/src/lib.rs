@@ -53,9 +53,9 @@ mod problem;
 pub mod quadratic;
 pub mod quadrature;
 mod reconstruct;
-pub mod study;
 pub mod solver;
 pub mod spline;
+pub mod study;
 
 pub use error::Error;
 pub use layout::Mode;

@@ -84,7 +84,7 @@ impl Default for NoiseModel {
     /// The weight was measured, not derived (`docs/method-notes.md`): under the paper's noise
     /// with matched sigmas, weights of 10-100 lower the median error of vision-only and P23
     /// estimates by about a fifth, 1000 over-smooths S shapes, and below 0.1 some solves stop
-    /// converging; on exact data weight 10 adds 0.3-1.1 mm of bias in seven of the 56 public
+    /// converging; on exact data weight 10 adds 0.4-1.1 mm of bias in nine of the 54 public
     /// cases. Weight 1 keeps exact data exact; a larger sigma strengthens the prior in the same
     /// way as a larger weight.
     fn default() -> Self {

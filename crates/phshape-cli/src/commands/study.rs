@@ -23,11 +23,22 @@ struct StudyPose {
 fn load(path: &Path) -> anyhow::Result<StudyPose> {
     let text = crate::pose::read_file(path)?;
     let pose = PoseFile::parse(&text).with_context(|| format!("{}", path.display()))?;
-    let truth = pose.ground_truth().with_context(|| format!("{}", path.display()))?;
-    let name = pose.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
+    let truth = pose
+        .ground_truth()
+        .with_context(|| format!("{}", path.display()))?;
+    let name = pose.name.clone().unwrap_or_else(|| {
+        path.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    });
     let spatial = pose.positions()?.iter().flatten().any(|p| p.z.abs() > 1e-9)
         || pose.tangents()?.iter().flatten().any(|t| t.z.abs() > 1e-12);
-    Ok(StudyPose { name, pose, truth, spatial })
+    Ok(StudyPose {
+        name,
+        pose,
+        truth,
+        spatial,
+    })
 }
 
 fn measurements(pose: &PoseFile, markers: bool, imus: bool) -> anyhow::Result<Measurements> {
@@ -55,7 +66,8 @@ fn pct(value_mm: f64, total: f64) -> String {
 fn truth_series(truth: &Option<GroundTruth>) -> Option<Series> {
     truth.as_ref().map(|t| Series {
         dashed: true,
-        ..Series::line(t.iter().map(|(_, p)| *p).collect(), "#555", 1.5).labelled("ground truth (PyElastica)")
+        ..Series::line(t.iter().map(|(_, p)| *p).collect(), "#555", 1.5)
+            .labelled("ground truth (PyElastica)")
     })
 }
 
@@ -66,7 +78,11 @@ fn write_file(path: &Path, contents: &str) -> anyhow::Result<()> {
 fn progress(len: usize) -> ProgressBar {
     // Hidden automatically when stderr is not a terminal.
     let bar = ProgressBar::new(len as u64);
-    bar.set_style(indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}").expect("valid template").progress_chars("=> "));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
     bar
 }
 
@@ -114,16 +130,32 @@ fn estimator_for(settings: &RobustnessSettings) -> Estimator {
 fn summary_cells(run: &RobustnessRun) -> String {
     let total = run.total_length_mm;
     let dev = run.deviation.map_or("| - | - | - | - ".to_string(), |d| {
-        format!("| {} | {} | {} | {} ", pct(d.max_end_knot_mm, total), pct(d.median_end_knot_mm, total), pct(d.max_rms_mm, total), pct(d.median_rms_mm, total))
+        format!(
+            "| {} | {} | {} | {} ",
+            pct(d.max_end_knot_mm, total),
+            pct(d.median_end_knot_mm, total),
+            pct(d.max_rms_mm, total),
+            pct(d.median_rms_mm, total)
+        )
     });
-    let err = run.error.map_or("| - | - ".to_string(), |e| format!("| {} | {} ", pct(e.max_rms_mm, total), pct(e.median_rms_mm, total)));
+    let err = run.error.map_or("| - | - ".to_string(), |e| {
+        format!(
+            "| {} | {} ",
+            pct(e.max_rms_mm, total),
+            pct(e.median_rms_mm, total)
+        )
+    });
     format!("{dev}{err}| {}/{} |", run.failed, run.trials.len())
 }
 
 /// Runs the robustness study on every pose; returns the markdown report.
 pub fn robustness(poses: &[PathBuf], settings: &RobustnessSettings) -> anyhow::Result<String> {
-    std::fs::create_dir_all(&settings.out).with_context(|| format!("cannot create {}", settings.out.display()))?;
-    let options = ReconstructOptions { estimator: estimator_for(settings), ..ReconstructOptions::default() };
+    std::fs::create_dir_all(&settings.out)
+        .with_context(|| format!("cannot create {}", settings.out.display()))?;
+    let options = ReconstructOptions {
+        estimator: estimator_for(settings),
+        ..ReconstructOptions::default()
+    };
     let kinds = [
         ("position", "vision only", settings.position_noise_mm, 0.0),
         ("tangent", "IMU only", 0.0, settings.tangent_noise_deg),
@@ -143,44 +175,84 @@ pub fn robustness(poses: &[PathBuf], settings: &RobustnessSettings) -> anyhow::R
             bar.set_message(format!("{} {kind}", pose.name));
             let clean = measurements(&pose.pose, *input == "vision only", *input == "IMU only")?;
             let config = RobustnessConfig {
-                noise: SensorNoise { position_mm: *position_mm, tangent_deg: *tangent_deg, kind: settings.noise, perturb_base: settings.perturb_base },
+                noise: SensorNoise {
+                    position_mm: *position_mm,
+                    tangent_deg: *tangent_deg,
+                    kind: settings.noise,
+                    perturb_base: settings.perturb_base,
+                },
                 samples: settings.samples,
                 seed: settings.seed,
                 options: options.clone(),
                 ..RobustnessConfig::default()
             };
-            let run = robustness_study(&clean, pose.truth.as_deref(), &config).with_context(|| format!("{}: {kind} robustness", pose.name))?;
+            let run = robustness_study(&clean, pose.truth.as_deref(), &config)
+                .with_context(|| format!("{}: {kind} robustness", pose.name))?;
             let _ = writeln!(tables[index], "| {} {}", pose.name, summary_cells(&run));
             for (i, t) in run.trials.iter().enumerate() {
                 let status = t.status.map_or("invalid_input", |s| s.as_str());
-                let cell = |e: Option<ShapeErrors>, end: bool| e.map_or(String::new(), |e| format!("{:.6}", if end { e.end_knot_mm } else { e.rms_mm }));
-                let _ = writeln!(csv, "{},{kind},{i},{status},{},{},{},{}", pose.name, cell(t.deviation, true), cell(t.deviation, false), cell(t.error, true), cell(t.error, false));
+                let cell = |e: Option<ShapeErrors>, end: bool| {
+                    e.map_or(String::new(), |e| {
+                        format!("{:.6}", if end { e.end_knot_mm } else { e.rms_mm })
+                    })
+                };
+                let _ = writeln!(
+                    csv,
+                    "{},{kind},{i},{status},{},{},{},{}",
+                    pose.name,
+                    cell(t.deviation, true),
+                    cell(t.deviation, false),
+                    cell(t.error, true),
+                    cell(t.error, false)
+                );
             }
             let mut series: Vec<Series> = run
                 .trials
                 .iter()
                 .filter(|t| !t.polyline.is_empty())
-                .map(|t| Series { opacity: 0.25, ..Series::line(t.polyline.clone(), "#d62728", 1.0) })
+                .map(|t| Series {
+                    opacity: 0.25,
+                    ..Series::line(t.polyline.clone(), "#d62728", 1.0)
+                })
                 .collect();
             let noisy = series.len();
             if let Some(first) = series.first_mut() {
                 first.label = Some(format!("{noisy} noisy reconstructions"));
             }
             series.extend(truth_series(&pose.truth));
-            series.push(Series::line(run.baseline_polyline.clone(), "black", 2.0).labelled("noise-free reconstruction"));
-            let amplitude = if *kind == "position" { format!("{position_mm} mm") } else { format!("{tangent_deg} deg") };
+            series.push(
+                Series::line(run.baseline_polyline.clone(), "black", 2.0)
+                    .labelled("noise-free reconstruction"),
+            );
+            let amplitude = if *kind == "position" {
+                format!("{position_mm} mm")
+            } else {
+                format!("{tangent_deg} deg")
+            };
             let figure = Figure {
-                title: format!("{}: {kind} robustness ({input}, {noise_name} noise {amplitude}, {} samples)", pose.name, settings.samples),
+                title: format!(
+                    "{}: {kind} robustness ({input}, {noise_name} noise {amplitude}, {} samples)",
+                    pose.name, settings.samples
+                ),
                 series,
                 spatial: pose.spatial,
             };
-            write_file(&settings.out.join(format!("{}_{kind}_robustness.svg", pose.name)), &render_svg(&figure))?;
+            write_file(
+                &settings
+                    .out
+                    .join(format!("{}_{kind}_robustness.svg", pose.name)),
+                &render_svg(&figure),
+            )?;
             bar.inc(1);
         }
     }
     bar.finish_and_clear();
     let header = "| pose | max e^R end knot mm (%) | median e^R end knot | max e^R RMS mm (%) | median e^R RMS | max RMS vs truth | median RMS vs truth | failed |\n|---|---|---|---|---|---|---|---|\n";
-    let estimator = if settings.exact { "exact constraints" } else { "noise-aware estimate" };
+    let estimator = if settings.exact {
+        "exact constraints"
+    } else {
+        "noise-aware estimate"
+    };
     let _ = writeln!(
         report,
         "## Position robustness (Table I): vision only, {noise_name} marker noise {} mm per coordinate, {} samples, {estimator}\n\n{header}{}",
@@ -201,7 +273,11 @@ pub fn robustness(poses: &[PathBuf], settings: &RobustnessSettings) -> anyhow::R
 pub fn occlusion(poses: &[PathBuf], exact: bool, out: &Path) -> anyhow::Result<String> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let options = ReconstructOptions {
-        estimator: if exact { Estimator::Exact } else { Estimator::default() },
+        estimator: if exact {
+            Estimator::Exact
+        } else {
+            Estimator::default()
+        },
         ..ReconstructOptions::default()
     };
     let mut report = String::new();
@@ -211,7 +287,12 @@ pub fn occlusion(poses: &[PathBuf], exact: bool, out: &Path) -> anyhow::Result<S
     for path in poses {
         let pose = load(path)?;
         bar.set_message(pose.name.clone());
-        let truth = pose.truth.clone().with_context(|| format!("{}: the occlusion study needs ground truth (centerline or stations)", pose.name))?;
+        let truth = pose.truth.clone().with_context(|| {
+            format!(
+                "{}: the occlusion study needs ground truth (centerline or stations)",
+                pose.name
+            )
+        })?;
         let full = measurements(&pose.pose, true, true)?;
         let total = full.total_length_mm();
         let tip: Vector3<f64> = interpolate(&truth, total);
@@ -225,7 +306,9 @@ pub fn occlusion(poses: &[PathBuf], exact: bool, out: &Path) -> anyhow::Result<S
         let mut series = Vec::new();
         for row in &rows {
             let status = row.status.map_or("invalid_input", |s| s.as_str());
-            let (rms, end) = row.error.map_or(("-".into(), "-".into()), |e| (pct(e.rms_mm, total), pct(e.end_knot_mm, total)));
+            let (rms, end) = row.error.map_or(("-".into(), "-".into()), |e| {
+                (pct(e.rms_mm, total), pct(e.end_knot_mm, total))
+            });
             let _ = writeln!(report, "| {} | {status} | {rms} | {end} |", row.case.label);
             let cell = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
             let _ = writeln!(
@@ -243,8 +326,13 @@ pub fn occlusion(poses: &[PathBuf], exact: bool, out: &Path) -> anyhow::Result<S
                 "vision only" => ("#2ca02c", 2.0, 1.0),
                 _ => ("#d62728", 1.0, 0.35),
             };
-            let mut s = Series { opacity, ..Series::line(row.polyline.clone(), color, width) };
-            if row.case.label.starts_with('P') && !series.iter().any(|s: &Series| s.color == "#d62728") {
+            let mut s = Series {
+                opacity,
+                ..Series::line(row.polyline.clone(), color, width)
+            };
+            if row.case.label.starts_with('P')
+                && !series.iter().any(|s: &Series| s.color == "#d62728")
+            {
                 s.label = Some("every IMU with a subset of the markers".into());
             } else if !row.case.label.starts_with('P') {
                 s.label = Some(row.case.label.clone());
@@ -253,10 +341,22 @@ pub fn occlusion(poses: &[PathBuf], exact: bool, out: &Path) -> anyhow::Result<S
         }
         report.push('\n');
         series.extend(truth_series(&pose.truth));
-        let knots: Vec<Vector3<f64>> = (0..full.num_knots()).filter_map(|k| full.position_mm(k)).collect();
-        series.push(Series { markers: true, ..Series::line(knots, "black", 1.0).labelled("measured knots") });
-        let figure = Figure { title: format!("{}: sensor fusion with occluded markers", pose.name), series, spatial: pose.spatial };
-        write_file(&out.join(format!("{}_occlusion.svg", pose.name)), &render_svg(&figure))?;
+        let knots: Vec<Vector3<f64>> = (0..full.num_knots())
+            .filter_map(|k| full.position_mm(k))
+            .collect();
+        series.push(Series {
+            markers: true,
+            ..Series::line(knots, "black", 1.0).labelled("measured knots")
+        });
+        let figure = Figure {
+            title: format!("{}: sensor fusion with occluded markers", pose.name),
+            series,
+            spatial: pose.spatial,
+        };
+        write_file(
+            &out.join(format!("{}_occlusion.svg", pose.name)),
+            &render_svg(&figure),
+        )?;
         bar.inc(1);
     }
     bar.finish_and_clear();

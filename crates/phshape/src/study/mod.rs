@@ -13,5 +13,9 @@ use nalgebra::Vector3;
 
 /// `count` points of `spline` uniform in arc length, for figures.
 pub(crate) fn polyline(spline: &PhSpline, count: usize) -> Vec<Vector3<f64>> {
-    spline.sample_uniform(count).into_iter().map(|p| p.position_mm).collect()
+    spline
+        .sample_uniform(count)
+        .into_iter()
+        .map(|p| p.position_mm)
+        .collect()
 }

@@ -73,7 +73,11 @@ pub fn perturbed(m: &Measurements, noise: &SensorNoise, rng: &mut impl Rng) -> M
         }
         if let Some(t) = m.tangent(k) {
             // A uniformly random axis perpendicular to t.
-            let helper = if t.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let helper = if t.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
             let e1 = t.cross(&helper).normalize();
             let e2 = t.cross(&e1);
             let phi = rng.gen_range(0.0..std::f64::consts::TAU);
@@ -82,7 +86,8 @@ pub fn perturbed(m: &Measurements, noise: &SensorNoise, rng: &mut impl Rng) -> M
                 NoiseKind::Uniform => rng.gen_range(0.0..=noise.tangent_deg),
                 NoiseKind::Gaussian => (noise.tangent_deg * standard_normal(rng)).abs(),
             };
-            let rotated = Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle_deg.to_radians()) * t;
+            let rotated =
+                Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle_deg.to_radians()) * t;
             out = out.with_tangent(k, rotated).expect("unit");
         }
     }
@@ -112,7 +117,11 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         for _ in 0..200 {
             let p = perturbed(&m, &noise, &mut rng);
-            assert_eq!(p.position_mm(0), Some(Vector3::zeros()), "the base stays exact");
+            assert_eq!(
+                p.position_mm(0),
+                Some(Vector3::zeros()),
+                "the base stays exact"
+            );
             let d = p.position_mm(2).unwrap() - Vector3::new(20.0, 0.0, 0.0);
             assert!(d.amax() <= 3.0);
             let angle = p.tangent(1).unwrap().angle(&Vector3::x()).to_degrees();
@@ -129,13 +138,28 @@ mod tests {
             ..SensorNoise::uniform(2.0, 3.0)
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
-        let samples: Vec<Measurements> = (0..4000).map(|_| perturbed(&m, &noise, &mut rng)).collect();
-        let variance = samples.iter().map(|p| p.position_mm(2).unwrap().y.powi(2)).sum::<f64>() / 4000.0;
+        let samples: Vec<Measurements> =
+            (0..4000).map(|_| perturbed(&m, &noise, &mut rng)).collect();
+        let variance = samples
+            .iter()
+            .map(|p| p.position_mm(2).unwrap().y.powi(2))
+            .sum::<f64>()
+            / 4000.0;
         assert!((variance.sqrt() - 2.0).abs() < 0.1, "{}", variance.sqrt());
-        let base_moved = samples.iter().filter(|p| p.base_position_mm() != Vector3::zeros()).count();
+        let base_moved = samples
+            .iter()
+            .filter(|p| p.base_position_mm() != Vector3::zeros())
+            .count();
         assert_eq!(base_moved, 4000);
         // Mean |N(0, 3)| = 3 sqrt(2 / pi).
-        let mean_angle = samples.iter().map(|p| p.tangent(1).unwrap().angle(&Vector3::x()).to_degrees()).sum::<f64>() / 4000.0;
-        assert!((mean_angle - 3.0 * (2.0 / std::f64::consts::PI).sqrt()).abs() < 0.1, "{mean_angle}");
+        let mean_angle = samples
+            .iter()
+            .map(|p| p.tangent(1).unwrap().angle(&Vector3::x()).to_degrees())
+            .sum::<f64>()
+            / 4000.0;
+        assert!(
+            (mean_angle - 3.0 * (2.0 / std::f64::consts::PI).sqrt()).abs() < 0.1,
+            "{mean_angle}"
+        );
     }
 }

@@ -25,18 +25,35 @@ pub struct OcclusionCase {
 pub fn occlusion_cases(num_knots: usize) -> Vec<OcclusionCase> {
     let all: Vec<usize> = (0..num_knots).collect();
     let mut cases = vec![
-        OcclusionCase { label: "IMU only".into(), markers: Vec::new(), imus: true },
-        OcclusionCase { label: "vision only".into(), markers: all.clone(), imus: false },
+        OcclusionCase {
+            label: "IMU only".into(),
+            markers: Vec::new(),
+            imus: true,
+        },
+        OcclusionCase {
+            label: "vision only".into(),
+            markers: all.clone(),
+            imus: false,
+        },
     ];
     let mut subsets: Vec<Vec<usize>> = (1u64..(1u64 << num_knots.min(20)))
-        .map(|mask| all.iter().copied().filter(|k| mask & (1 << k) != 0).collect::<Vec<usize>>())
+        .map(|mask| {
+            all.iter()
+                .copied()
+                .filter(|k| mask & (1 << k) != 0)
+                .collect::<Vec<usize>>()
+        })
         .filter(|s| s.len() >= 2)
         .collect();
     subsets.sort_by(|a, b| a.len().cmp(&b.len()).then_with(|| a.cmp(b)));
     let separator = if num_knots > 9 { "," } else { "" };
     for markers in subsets {
         let names: Vec<String> = markers.iter().map(|k| (k + 1).to_string()).collect();
-        cases.push(OcclusionCase { label: format!("P{}", names.join(separator)), markers, imus: true });
+        cases.push(OcclusionCase {
+            label: format!("P{}", names.join(separator)),
+            markers,
+            imus: true,
+        });
     }
     cases
 }
@@ -80,11 +97,20 @@ pub fn occlusion_study(
             match reconstruct(&m, options) {
                 Ok(r) => OcclusionRow {
                     error: shape_errors(&r.spline, truth, truth_tip),
-                    polyline: if figure_points > 1 { polyline(&r.spline, figure_points) } else { Vec::new() },
+                    polyline: if figure_points > 1 {
+                        polyline(&r.spline, figure_points)
+                    } else {
+                        Vec::new()
+                    },
                     status: Some(r.report.status),
                     case,
                 },
-                Err(_) => OcclusionRow { case, status: None, error: None, polyline: Vec::new() },
+                Err(_) => OcclusionRow {
+                    case,
+                    status: None,
+                    error: None,
+                    polyline: Vec::new(),
+                },
             }
         })
         .collect()

@@ -69,7 +69,8 @@ pub struct Summary {
 }
 
 fn summarize(values: impl Iterator<Item = ShapeErrors>) -> Option<Summary> {
-    let (mut end, mut rms): (Vec<f64>, Vec<f64>) = values.map(|e| (e.end_knot_mm, e.rms_mm)).unzip();
+    let (mut end, mut rms): (Vec<f64>, Vec<f64>) =
+        values.map(|e| (e.end_knot_mm, e.rms_mm)).unzip();
     if end.is_empty() {
         return None;
     }
@@ -126,24 +127,36 @@ pub fn robustness_study(
         // The true tip: the truth at the total length, linearly interpolated.
         let i = truth.partition_point(|(s, _)| *s < total);
         match (i.checked_sub(1).map(|j| truth[j]), truth.get(i)) {
-            (Some((s0, p0)), Some(&(s1, p1))) if s1 > s0 => p0 + (p1 - p0) * ((total - s0) / (s1 - s0)),
+            (Some((s0, p0)), Some(&(s1, p1))) if s1 > s0 => {
+                p0 + (p1 - p0) * ((total - s0) / (s1 - s0))
+            }
             (_, Some(&(_, p))) | (Some((_, p)), None) => p,
             (None, None) => Vector3::zeros(),
         }
     };
-    let error_of = |spline: &crate::PhSpline| truth.and_then(|t| shape_errors(spline, t, truth_tip(t)));
+    let error_of =
+        |spline: &crate::PhSpline| truth.and_then(|t| shape_errors(spline, t, truth_tip(t)));
     let baseline_error = error_of(&baseline.spline);
     let trials: Vec<Trial> = (0..config.samples)
         .into_par_iter()
         .map(|i| {
-            let mut rng = rand::rngs::StdRng::seed_from_u64(config.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i as u64));
+            let mut rng = rand::rngs::StdRng::seed_from_u64(
+                config
+                    .seed
+                    .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    .wrapping_add(i as u64),
+            );
             let noisy = perturbed(clean, &config.noise, &mut rng);
             match reconstruct(&noisy, &config.options) {
                 Ok(r) if r.report.status == Status::Converged => Trial {
                     status: Some(r.report.status),
                     deviation: Some(deviation(&baseline.spline, &r.spline, config.stations)),
                     error: error_of(&r.spline),
-                    polyline: if config.figure_points > 1 { polyline(&r.spline, config.figure_points) } else { Vec::new() },
+                    polyline: if config.figure_points > 1 {
+                        polyline(&r.spline, config.figure_points)
+                    } else {
+                        Vec::new()
+                    },
                 },
                 Ok(r) => Trial {
                     status: Some(r.report.status),
@@ -160,10 +173,17 @@ pub fn robustness_study(
             }
         })
         .collect();
-    let failed = trials.iter().filter(|t| t.status != Some(Status::Converged)).count();
+    let failed = trials
+        .iter()
+        .filter(|t| t.status != Some(Status::Converged))
+        .count();
     Ok(RobustnessRun {
         baseline_error,
-        baseline_polyline: if config.figure_points > 1 { polyline(&baseline.spline, config.figure_points) } else { Vec::new() },
+        baseline_polyline: if config.figure_points > 1 {
+            polyline(&baseline.spline, config.figure_points)
+        } else {
+            Vec::new()
+        },
         deviation: summarize(trials.iter().filter_map(|t| t.deviation)),
         error: summarize(trials.iter().filter_map(|t| t.error)),
         trials,
