@@ -186,8 +186,20 @@ pub fn robustness(poses: &[PathBuf], settings: &RobustnessSettings) -> anyhow::R
                 options: options.clone(),
                 ..RobustnessConfig::default()
             };
-            let run = robustness_study(&clean, pose.truth.as_deref(), &config)
-                .with_context(|| format!("{}: {kind} robustness", pose.name))?;
+            let run = match robustness_study(&clean, pose.truth.as_deref(), &config) {
+                Ok(run) => run,
+                Err(e) => {
+                    // The noise-free input itself is rejected (exact constraints): say so in
+                    // the table and go on with the other poses.
+                    let _ = writeln!(
+                        tables[index],
+                        "| {} | noise-free input rejected: {e} | | | | | | |",
+                        pose.name
+                    );
+                    bar.inc(1);
+                    continue;
+                }
+            };
             let _ = writeln!(tables[index], "| {} {}", pose.name, summary_cells(&run));
             for (i, t) in run.trials.iter().enumerate() {
                 let status = t.status.map_or("invalid_input", |s| s.as_str());
