@@ -131,7 +131,7 @@ fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names
             r##"<line x1="{px:.1}" y1="{MARGIN_T:.1}" x2="{px:.1}" y2="{:.1}" stroke="#e4e4e4"/><text x="{px:.1}" y="{:.1}" font-size="12" text-anchor="middle">{}</text>"##,
             MARGIN_T + plot_h,
             MARGIN_T + plot_h + 16.0,
-            tick.round()
+            tick.round() + 0.0
         );
         tick += step;
     }
@@ -144,7 +144,7 @@ fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names
             left + plot_w,
             left - 6.0,
             py + 4.0,
-            tick.round()
+            tick.round() + 0.0
         );
         tick += step;
     }
@@ -204,13 +204,14 @@ fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names
 /// The figure as an SVG document.
 pub fn render_svg(figure: &Figure) -> String {
     let panels = if figure.spatial { 2 } else { 1 };
-    let width = PANEL_W * panels as f64;
+    // Wide enough for the title (about 7.5 px per character at 14 px).
+    let width = (PANEL_W * panels as f64).max(7.5 * figure.title.chars().count() as f64 + 40.0);
     let height =
         PANEL_H + 24.0 * figure.series.iter().filter(|s| s.label.is_some()).count() as f64 + 10.0;
     let mut out = String::new();
     let _ = write!(
         out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/><text x="{:.1}" y="26" font-size="16" text-anchor="middle">{}</text>"#,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/><text x="{:.1}" y="26" font-size="14" text-anchor="middle">{}</text>"#,
         width / 2.0,
         escape(&figure.title)
     );

@@ -245,3 +245,118 @@ fn the_default_estimate_is_noise_aware_and_takes_sigmas() {
         .unwrap()
         .contains("--sigma-position-mm: -1 is not a positive number"));
 }
+
+#[test]
+fn studies_write_tables_and_figures() {
+    let out = std::env::temp_dir().join(format!("phshape-study-test-{}", std::process::id()));
+    let pose = data("planar_c_pos_stations.json");
+    let run = phshape(&[
+        "study",
+        "robustness",
+        &pose,
+        "--samples",
+        "6",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let report = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        report.contains("Position robustness (Table I)")
+            && report.contains("Tangent robustness (Table II)")
+    );
+    assert!(
+        report.contains("| planar_c_pos_stations |") && report.contains("0/6 |"),
+        "{report}"
+    );
+    let csv = std::fs::read_to_string(out.join("robustness.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        1 + 2 * 6,
+        "a header and one row per sample and noise kind"
+    );
+    assert!(csv.lines().skip(1).all(|l| l.contains(",converged,")));
+    for figure in [
+        "planar_c_pos_stations_position_robustness.svg",
+        "planar_c_pos_stations_tangent_robustness.svg",
+    ] {
+        let svg = std::fs::read_to_string(out.join(figure)).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.matches("<polyline").count() >= 8,
+            "{figure}"
+        );
+    }
+    let run = phshape(&["study", "occlusion", &pose, "--out", out.to_str().unwrap()]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("occlusion.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        1 + 13,
+        "IMU only, vision only and the 11 marker subsets"
+    );
+    assert!(csv.contains(",P23,converged,"));
+    assert!(out.join("planar_c_pos_stations_occlusion.svg").exists());
+    // The same seed gives the same table.
+    let again = phshape(&[
+        "study",
+        "robustness",
+        &pose,
+        "--samples",
+        "6",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(again.stdout, run_stdout_of(&pose, &out));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+fn run_stdout_of(pose: &str, out: &std::path::Path) -> Vec<u8> {
+    phshape(&[
+        "study",
+        "robustness",
+        pose,
+        "--samples",
+        "6",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .stdout
+}
+
+#[test]
+fn a_study_without_ground_truth_for_occlusion_says_so() {
+    let pose: Value =
+        serde_json::from_str(&std::fs::read_to_string(data("planar_c_pos_stations.json")).unwrap())
+            .unwrap();
+    let mut bare = pose.clone();
+    bare.as_object_mut().unwrap().remove("stations");
+    let path = std::env::temp_dir().join(format!("phshape-bare-{}.json", std::process::id()));
+    std::fs::write(&path, bare.to_string()).unwrap();
+    let run = phshape(&[
+        "study",
+        "occlusion",
+        path.to_str().unwrap(),
+        "--out",
+        std::env::temp_dir()
+            .join("phshape-bare-out")
+            .to_str()
+            .unwrap(),
+    ]);
+    std::fs::remove_file(&path).ok();
+    assert_eq!(run.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("needs ground truth"));
+}
