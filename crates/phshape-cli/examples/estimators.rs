@@ -27,7 +27,7 @@ fn main() -> anyhow::Result<()> {
     let noise_model = NoiseModel {
         sigma_position_mm: 3.0 / 3f64.sqrt(),
         sigma_tangent_deg: 2.9,
-        energy_weight: 1.0,
+        ..NoiseModel::default()
     };
     let estimators = [
         ("exact", Estimator::Exact),

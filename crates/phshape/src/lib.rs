@@ -62,7 +62,7 @@ pub use layout::Mode;
 pub use measurements::Measurements;
 pub use metrics::{deviation, shape_errors, ShapeErrors};
 pub use ph::PhQuintic;
-pub use problem::{ConstraintKind, NoiseModel};
+pub use problem::{ConstraintKind, Energy, NoiseModel};
 pub use reconstruct::{
     reconstruct, Estimator, ModeChoice, ReconstructOptions, Reconstruction, Report, Status,
 };

@@ -6,7 +6,7 @@
 //! coefficients are the scaled ones times `sqrt(unit_mm)`.
 
 use crate::constraints::{
-    bending_energy, displacement_between_knots, knot_direction, segment_length,
+    bending_energy, curve_energy_terms, displacement_between_knots, knot_direction, segment_length,
 };
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
@@ -66,6 +66,18 @@ pub(crate) struct Selection {
     pub tangents: bool,
 }
 
+/// The bending energy used as the prior of the noise-aware estimate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Energy {
+    /// Eq. 13, `sum |a_{i-1} - 2 a_i + a_{i+1}|^2 + |b_{i-1} - 2 b_i + b_{i+1}|^2`: an energy of
+    /// the coefficients (the paper's).
+    #[default]
+    Coefficients,
+    /// `integral |r''(t)|^2 dt` over every segment: an energy of the curve
+    /// ([`crate::constraints::curve_energy_terms`]).
+    Curve,
+}
+
 /// Measurement noise of the noise-aware (MAP) estimate, one standard deviation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NoiseModel {
@@ -73,9 +85,11 @@ pub struct NoiseModel {
     pub sigma_position_mm: f64,
     /// IMU tangent direction noise, degrees.
     pub sigma_tangent_deg: f64,
-    /// Weight of the bending energy (eq. 13, in units of the mean segment length) against
-    /// the whitened squared residuals.
+    /// Weight of the bending energy (in units of the mean segment length) against the
+    /// whitened squared residuals.
     pub energy_weight: f64,
+    /// Which bending energy.
+    pub energy: Energy,
 }
 
 impl Default for NoiseModel {
@@ -92,6 +106,7 @@ impl Default for NoiseModel {
             sigma_position_mm: 1.0,
             sigma_tangent_deg: 2.5,
             energy_weight: 1.0,
+            energy: Energy::Coefficients,
         }
     }
 }
@@ -193,7 +208,22 @@ impl ReconstructionProblem {
                 tangents: false,
             },
         );
-        problem.energy_weight = noise.energy_weight;
+        match noise.energy {
+            Energy::Coefficients => problem.energy_weight = noise.energy_weight,
+            Energy::Curve => {
+                // A trace of eq. 13 keeps the Hessian regular along parametrizations the curve
+                // energy cannot see.
+                problem.energy_weight = 1e-3 * noise.energy_weight;
+                for segment in 1..=layout.num_segments {
+                    for (form, weight) in curve_energy_terms(layout, segment) {
+                        problem.residuals.push(Residual {
+                            form,
+                            weight: 2.0 * noise.energy_weight * weight,
+                        });
+                    }
+                }
+            }
+        }
         let axes = match layout.mode {
             Mode::Planar => 2,
             Mode::Spatial => 3,
@@ -410,6 +440,7 @@ mod tests {
                 sigma_position_mm: 0.5,
                 sigma_tangent_deg: 3.0,
                 energy_weight: 0.7,
+                energy: Energy::Curve,
             };
             let problem = ReconstructionProblem::map(
                 layout,

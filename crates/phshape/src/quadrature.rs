@@ -44,6 +44,15 @@ impl GaussLegendre {
         Self { nodes, weights }
     }
 
+    /// The nodes and weights mapped to `[a, b]`.
+    pub fn nodes_and_weights(&self, a: f64, b: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
+        self.nodes
+            .iter()
+            .zip(&self.weights)
+            .map(move |(x, w)| (mid + half * x, w * half))
+    }
+
     /// `integral_a^b f`.
     pub fn integrate(&self, a: f64, b: f64, f: impl Fn(f64) -> f64) -> f64 {
         let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));

@@ -6,11 +6,13 @@
 //! the direction form of a knot tangent (linear), and the bending energy of eq. 13. They are
 //! built here once per problem from complex linear functionals of the coefficients.
 
+mod curve_energy;
 mod displacement;
 mod energy;
 mod length;
 mod tangent;
 
+pub use curve_energy::curve_energy_terms;
 pub use displacement::{displacement_between_knots, segment_displacement};
 pub use energy::bending_energy;
 pub use length::segment_length;
