@@ -7,9 +7,9 @@
 //! cargo run --release -p phshape-cli --example cases_table [ELASTICA_DIR] [REPETITIONS]
 //! ```
 
-use phshape::{reconstruct, shape_errors, Estimator, ModeChoice, ReconstructOptions};
+use phshape::{reconstruct, shape_errors, Estimator, ReconstructOptions};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
-use phshape_cli::pose::{interpolate, PoseFile};
+use phshape_cli::pose::{interpolate, pose_files_in, PoseFile};
 use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
@@ -18,11 +18,7 @@ fn main() -> anyhow::Result<()> {
         .get(1)
         .map_or("../shared/data/elastica", String::as_str);
     let repetitions: usize = args.get(2).map_or(Ok(200), |s| s.parse())?;
-    let mut files: Vec<_> = std::fs::read_dir(dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    files.sort();
+    let files = pose_files_in(dir.as_ref())?;
     println!(
         "| shape | case | estimator | status | RMS mm (%) | end knot mm (%) | median solve us |"
     );
@@ -49,15 +45,7 @@ fn main() -> anyhow::Result<()> {
             ]);
         }
         for (label, positions, tangents) in cases {
-            let settings = Settings {
-                positions: positions.parse().map_err(anyhow::Error::msg)?,
-                tangents: tangents.parse().map_err(anyhow::Error::msg)?,
-                samples: 101,
-                exact: true,
-                mode: ModeChoice::Auto,
-                sigma_position_mm: None,
-                sigma_tangent_deg: None,
-            };
+            let settings = Settings::parse(positions, tangents);
             let name = pose.name.clone().unwrap_or_default();
             let m = measurements(&pose, &settings)?;
             for estimator in [Estimator::Exact, Estimator::default()] {

@@ -12,18 +12,10 @@ use phshape::{
     reconstruct, shape_errors, Energy, Estimator, NoiseModel, ReconstructOptions, Status,
 };
 use phshape_cli::commands::reconstruct::{measurements, Settings};
-use phshape_cli::pose::{interpolate, PoseFile};
+use phshape_cli::pose::{interpolate, pose_files_in, PoseFile};
 
 fn settings(positions: &str, tangents: &str) -> Settings {
-    Settings {
-        positions: positions.parse().unwrap(),
-        tangents: tangents.parse().unwrap(),
-        samples: 2,
-        exact: false,
-        mode: phshape::ModeChoice::Auto,
-        sigma_position_mm: None,
-        sigma_tangent_deg: None,
-    }
+    Settings::parse(positions, tangents)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -32,11 +24,7 @@ fn main() -> anyhow::Result<()> {
         .get(1)
         .map_or("../shared/data/elastica", String::as_str);
     let samples: usize = args.get(2).map_or(Ok(20), |s| s.parse())?;
-    let mut files: Vec<_> = std::fs::read_dir(dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    files.sort();
+    let files = pose_files_in(dir.as_ref())?;
     let poses: Vec<PoseFile> = files
         .iter()
         .map(|p| PoseFile::parse(&std::fs::read_to_string(p).unwrap()).unwrap())

@@ -10,7 +10,7 @@
 use phshape::study::noise::{perturbed, SensorNoise};
 use phshape::{reconstruct, shape_errors, Estimator, NoiseModel, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
-use phshape_cli::pose::{interpolate, PoseFile};
+use phshape_cli::pose::{interpolate, pose_files_in, PoseFile};
 use rand::SeedableRng;
 
 fn main() -> anyhow::Result<()> {
@@ -19,11 +19,7 @@ fn main() -> anyhow::Result<()> {
         .get(1)
         .map_or("../shared/data/elastica", String::as_str);
     let trials: usize = args.get(2).map_or(Ok(20), |s| s.parse())?;
-    let mut files: Vec<_> = std::fs::read_dir(dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    files.sort();
+    let files = pose_files_in(dir.as_ref())?;
     let noise_model = NoiseModel {
         sigma_position_mm: 3.0 / 3f64.sqrt(),
         sigma_tangent_deg: 2.9,
@@ -53,15 +49,7 @@ fn main() -> anyhow::Result<()> {
             ]);
         }
         for (label, positions, tangents) in cases {
-            let settings = Settings {
-                positions: positions.parse().map_err(anyhow::Error::msg)?,
-                tangents: tangents.parse().map_err(anyhow::Error::msg)?,
-                samples: 101,
-                exact: true,
-                mode: phshape::ModeChoice::Auto,
-                sigma_position_mm: None,
-                sigma_tangent_deg: None,
-            };
+            let settings = Settings::parse(positions, tangents);
             let clean = measurements(&pose, &settings)?;
             for (noisy, runs) in [(false, 1), (true, trials)] {
                 for (estimator_name, estimator) in &estimators {

@@ -4,22 +4,17 @@
 //! cargo run --release -p phshape-cli --example profile_one -- POSE.json POSITIONS TANGENTS [REPETITIONS]
 //! ```
 
-use phshape::{reconstruct, ModeChoice, ReconstructOptions};
+use phshape::{reconstruct, ReconstructOptions};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
 use phshape_cli::pose::PoseFile;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let pose = PoseFile::parse(&std::fs::read_to_string(&args[1])?)?;
-    let settings = Settings {
-        positions: args[2].parse().map_err(anyhow::Error::msg)?,
-        tangents: args[3].parse().map_err(anyhow::Error::msg)?,
-        samples: 101,
-        exact: false,
-        mode: ModeChoice::Auto,
-        sigma_position_mm: None,
-        sigma_tangent_deg: None,
-    };
+    let settings = Settings::select(
+        args[2].parse().map_err(anyhow::Error::msg)?,
+        args[3].parse().map_err(anyhow::Error::msg)?,
+    );
     let repetitions: usize = args.get(4).map_or(Ok(2000), |s| s.parse())?;
     let m = measurements(&pose, &settings)?;
     let options = ReconstructOptions::default();

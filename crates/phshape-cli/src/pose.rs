@@ -163,6 +163,24 @@ pub fn interpolate(stations: &[(f64, Vector3<f64>)], s: f64) -> Vector3<f64> {
     p0 + (p1 - p0) * ((s - s0) / (s1 - s0))
 }
 
+impl PoseFile {
+    /// Reads and parses one pose file, naming it on failure.
+    pub fn load(path: &std::path::Path) -> anyhow::Result<Self> {
+        Self::parse(&read_file(path)?).with_context(|| format!("{}", path.display()))
+    }
+}
+
+/// The `.json` pose files of a folder, sorted by name.
+pub fn pose_files_in(dir: &std::path::Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read the folder {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
 /// Reads a file into a string, naming it on failure.
 pub fn read_file(path: &std::path::Path) -> anyhow::Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))

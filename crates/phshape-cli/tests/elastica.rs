@@ -3,9 +3,7 @@
 
 mod common;
 
-use phshape::{
-    reconstruct, shape_errors, Error, Estimator, ModeChoice, ReconstructOptions, Status,
-};
+use phshape::{reconstruct, shape_errors, Error, Estimator, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
 use phshape_cli::pose::{interpolate, PoseFile};
 use phshape_cli::spec::KnotSpec;
@@ -18,15 +16,7 @@ fn exact() -> ReconstructOptions {
 }
 
 fn settings(positions: &str, tangents: &str) -> Settings {
-    Settings {
-        positions: positions.parse().unwrap(),
-        tangents: tangents.parse().unwrap(),
-        samples: 101,
-        exact: true,
-        mode: ModeChoice::Auto,
-        sigma_position_mm: None,
-        sigma_tangent_deg: None,
-    }
+    Settings::parse(positions, tangents)
 }
 
 struct Case {

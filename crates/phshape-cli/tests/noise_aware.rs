@@ -4,7 +4,7 @@
 mod common;
 
 use phshape::study::noise::{perturbed, SensorNoise};
-use phshape::{reconstruct, shape_errors, ModeChoice, ReconstructOptions, Status};
+use phshape::{reconstruct, shape_errors, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
 use phshape_cli::pose::{interpolate, PoseFile};
 use rand::SeedableRng;
@@ -25,15 +25,7 @@ fn for_each_case(mut f: impl FnMut(&str, &str, &phshape::Measurements, &PoseFile
     for path in common::elastica_poses() {
         let pose = PoseFile::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
         for (positions, tangents) in CASES {
-            let settings = Settings {
-                positions: positions.parse().unwrap(),
-                tangents: tangents.parse().unwrap(),
-                samples: 101,
-                exact: false,
-                mode: ModeChoice::Auto,
-                sigma_position_mm: None,
-                sigma_tangent_deg: None,
-            };
+            let settings = Settings::parse(positions, tangents);
             let m = measurements(&pose, &settings).unwrap();
             f(positions, tangents, &m, &pose);
         }

@@ -27,6 +27,31 @@ pub struct Settings {
 }
 
 impl Settings {
+    /// The given knot selections with every other setting at its command-line default
+    /// (101 samples, noise-aware estimate, automatic model).
+    pub fn select(positions: KnotSpec, tangents: KnotSpec) -> Self {
+        Self {
+            positions,
+            tangents,
+            samples: 101,
+            exact: false,
+            mode: ModeChoice::Auto,
+            sigma_position_mm: None,
+            sigma_tangent_deg: None,
+        }
+    }
+
+    /// [`Settings::select`] from spec strings such as `"all"` or `"1,2,4"`.
+    ///
+    /// # Panics
+    /// If a spec does not parse (for fixed specs in examples and tests).
+    pub fn parse(positions: &str, tangents: &str) -> Self {
+        Self::select(
+            positions.parse().expect("a valid knot spec"),
+            tangents.parse().expect("a valid knot spec"),
+        )
+    }
+
     /// The estimator these settings ask for; errors name a bad sigma.
     pub fn estimator(&self) -> anyhow::Result<Estimator> {
         if self.exact {

@@ -1,8 +1,10 @@
 //! `phshape study robustness|occlusion`: the paper's evaluation (Tables I-III, Figs. 4-6) on
 //! any pose files, as markdown and CSV tables and SVG figures.
 
+use super::reconstruct::Settings;
 use crate::plot::{render_svg, Figure, Series};
 use crate::pose::{interpolate, GroundTruth, PoseFile};
+use crate::spec::KnotSpec;
 use anyhow::Context;
 use indicatif::ProgressBar;
 use nalgebra::Vector3;
@@ -21,8 +23,7 @@ struct StudyPose {
 }
 
 fn load(path: &Path) -> anyhow::Result<StudyPose> {
-    let text = crate::pose::read_file(path)?;
-    let pose = PoseFile::parse(&text).with_context(|| format!("{}", path.display()))?;
+    let pose = PoseFile::load(path)?;
     let truth = pose
         .ground_truth()
         .with_context(|| format!("{}", path.display()))?;
@@ -42,21 +43,8 @@ fn load(path: &Path) -> anyhow::Result<StudyPose> {
 }
 
 fn measurements(pose: &PoseFile, markers: bool, imus: bool) -> anyhow::Result<Measurements> {
-    let positions = pose.positions()?;
-    let tangents = pose.tangents()?;
-    let mut m = Measurements::new(pose.segment_lengths.clone())?;
-    if let Some(base) = positions[0] {
-        m = m.with_base_position(base)?;
-    }
-    for k in 0..pose.num_knots() {
-        if let (true, Some(p)) = (markers, positions[k]) {
-            m = m.with_position(k, p)?;
-        }
-        if let (true, Some(t)) = (imus, tangents[k]) {
-            m = m.with_tangent(k, t)?;
-        }
-    }
-    Ok(m)
+    let spec = |used: bool| if used { KnotSpec::All } else { KnotSpec::None };
+    super::reconstruct::measurements(pose, &Settings::select(spec(markers), spec(imus)))
 }
 
 fn pct(value_mm: f64, total: f64) -> String {
