@@ -46,10 +46,12 @@ fn scaled_preimage(direction: &Vector3<f64>, length: f64) -> Pair {
 /// At a seen knot `B` between seen neighbours `A` and `C` the estimate is the tangent at `B`
 /// of the circle through the three, `t_B ~ u/|u|^2 + v/|v|^2` with `u = B - A`, `v = C - B`;
 /// at the first and last seen knots it is the same circle's tangent there, `t_B` reflected
-/// about the chord. With only two seen knots the chord direction is returned for both.
-/// Coincident knots give no estimate.
+/// about the chord. With only two seen knots `length_mm(i, j)` of backbone apart, the
+/// tangents are those of the circular arc of that length through both, bending in the x-y
+/// plane when it can (the data cannot tell the plane). Coincident knots give no estimate.
 pub(crate) fn tangents_from_positions(
     points: &[(usize, Vector3<f64>)],
+    length_mm: impl Fn(usize, usize) -> f64,
 ) -> Vec<(usize, Vector3<f64>)> {
     let reflect = |t: Vector3<f64>, chord: Vector3<f64>| {
         let c = chord.normalize();
@@ -60,9 +62,22 @@ pub(crate) fn tangents_from_positions(
         return out;
     }
     if points.len() == 2 {
-        if let Some(d) = (points[1].1 - points[0].1).try_normalize(1e-12) {
-            out.push((points[0].0, d));
-            out.push((points[1].0, d));
+        let chord = points[1].1 - points[0].1;
+        if let Some(d) = chord.try_normalize(1e-12) {
+            let half_angle = arc_half_angle(chord.norm() / length_mm(points[0].0, points[1].0));
+            // The bending plane contains the chord and, when it can, the z axis's normal:
+            // rotate about the part of z perpendicular to the chord (x when the chord is
+            // along z).
+            let perpendicular = |axis: Vector3<f64>| (axis - d * axis.dot(&d)).try_normalize(1e-9);
+            let normal = perpendicular(Vector3::z())
+                .or_else(|| perpendicular(Vector3::x()))
+                .expect("a unit chord is not along both z and x");
+            let turn = |angle: f64| {
+                nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(normal), angle)
+                    * d
+            };
+            out.push((points[0].0, turn(-half_angle)));
+            out.push((points[1].0, turn(half_angle)));
         }
         return out;
     }
@@ -89,6 +104,22 @@ pub(crate) fn tangents_from_positions(
         }
     }
     out
+}
+
+/// The half angle `h` in `[0, pi]` of the circular arc whose chord is `ratio` times its
+/// length: `sin(h) / h = ratio` (bisection; `ratio >= 1` gives 0).
+pub(crate) fn arc_half_angle(ratio: f64) -> f64 {
+    let ratio = ratio.clamp(0.0, 1.0);
+    let (mut lo, mut hi) = (0.0f64, std::f64::consts::PI);
+    for _ in 0..60 {
+        let h = 0.5 * (lo + hi);
+        if h.sin() / h > ratio {
+            lo = h;
+        } else {
+            hi = h;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// The best available direction estimate of each segment (see the module docs).

@@ -269,13 +269,17 @@ fn run_stage(
     }
 }
 
-/// Reconstructs the backbone from `measurements` with exact constraints: the segment lengths,
-/// the displacement between every two consecutive seen knots (the base always counts as
-/// seen), and the direction of every measured tangent, minimizing the bending energy of
-/// eq. 13 (method note, sections 2 and 3).
+/// Reconstructs the backbone from `measurements` (method note, sections 2 and 3).
 ///
-/// Fusion (positions and tangents) starts from the tangent-only solution, which in turn
-/// starts from the robust Appendix B guess; position-only starts from Appendix A.
+/// With [`Estimator::Exact`] the segment lengths, the displacement between every two
+/// consecutive seen knots and the direction of every measured tangent are hard constraints,
+/// and the bending energy of eq. 13 is minimized. With [`Estimator::NoiseAware`] (the
+/// default) only the lengths are hard; every seen marker (its position relative to the anchor)
+/// and every tangent is a residual weighted by its noise, with eq. 13 as the prior.
+///
+/// The start is the tangent-only solution for the measured tangents, or for tangents
+/// estimated at the anchor and the seen knots; without either, the robust Appendix A/B guess.
+/// Solutions with loops are rejected in favour of other branches (see `docs/method-notes.md`).
 ///
 /// `Err` for input that cannot be posed (see [`Error`]); a solve that does not converge or
 /// constraints that cannot be met come back as `Ok` with the [`Status`] saying so.
@@ -295,7 +299,13 @@ pub fn reconstruct(
         num_segments: m.num_segments(),
     };
     let unit_mm = m.total_length_mm() / m.num_segments() as f64;
-    let has_positions = m.seen_knots().nth(1).is_some();
+    // Exact mode needs two seen knots for a displacement equation; the noise-aware estimate
+    // uses any seen marker past the anchor.
+    let has_positions = if exact {
+        m.seen_knots().nth(1).is_some()
+    } else {
+        m.seen_knots().any(|k| k > 0)
+    };
     let has_tangents = m.tangent_knots().next().is_some();
     let full = Selection {
         positions: has_positions,
@@ -313,11 +323,17 @@ pub fn reconstruct(
     let tangent_source = if has_tangents {
         Some(m.clone())
     } else if has_positions {
-        let seen: Vec<(usize, nalgebra::Vector3<f64>)> = m
-            .seen_knots()
-            .map(|k| (k, m.position_mm(k).expect("seen")))
+        // The anchor is a known point of the curve, seen or not.
+        let seen: Vec<(usize, nalgebra::Vector3<f64>)> = std::iter::once((0, m.base_position_mm()))
+            .chain(
+                m.seen_knots()
+                    .filter(|&k| k > 0)
+                    .map(|k| (k, m.position_mm(k).expect("seen"))),
+            )
             .collect();
-        let estimated = init::tangents_from_positions(&seen);
+        let knot_arc_mm = |k: usize| m.segment_lengths_mm()[..k].iter().sum::<f64>();
+        let estimated =
+            init::tangents_from_positions(&seen, |i, j| knot_arc_mm(j) - knot_arc_mm(i));
         let mut with_estimates = m.clone();
         for (k, t) in estimated {
             with_estimates = with_estimates.with_tangent(k, t)?;
@@ -508,18 +524,7 @@ fn chord_arc_energy(m: &Measurements) -> f64 {
             let length: f64 = m.segment_lengths_mm()[from..to].iter().sum();
             let chord =
                 (m.position_mm(to).expect("seen") - m.position_mm(from).expect("seen")).norm();
-            let ratio = (chord / length).clamp(0.0, 1.0);
-            // Solve sin(h)/h = ratio for the half angle h in [0, pi] by bisection.
-            let (mut lo, mut hi) = (0.0f64, std::f64::consts::PI);
-            for _ in 0..60 {
-                let h = 0.5 * (lo + hi);
-                if h.sin() / h > ratio {
-                    lo = h;
-                } else {
-                    hi = h;
-                }
-            }
-            let half_angle = 0.5 * (lo + hi);
+            let half_angle = init::arc_half_angle(chord / length);
             4.0 * half_angle * half_angle / length
         })
         .sum()

@@ -351,3 +351,24 @@ fn lengths_alone_give_a_converged_straight_rod() {
     assert!((shape.spline.total_length_mm() - 120.0).abs() < 1e-9);
     assert!(shape.report.cost < 1e-12);
 }
+
+#[test]
+fn one_marker_past_the_anchor_informs_the_noise_aware_estimate() {
+    // A quarter-circle arc; only the tip marker is seen, no IMUs.
+    let radius = 2.0 * 525.0 / std::f64::consts::PI;
+    let tip = arc(radius, 1.0)(525.0);
+    let m = Measurements::new(vec![175.0; 3])
+        .unwrap()
+        .with_position(3, tip)
+        .unwrap();
+    let shape = reconstruct(&m, &ReconstructOptions::default()).unwrap();
+    assert_eq!(shape.report.status, Status::Converged, "{}", shape.report);
+    assert!(
+        (shape.spline.knot_position_mm(3) - tip).norm() < 1.0,
+        "{}",
+        shape.report
+    );
+    // Exact constraints need two seen knots: a lone marker leaves a straight rod.
+    let exact = reconstruct(&m, &options(ModeChoice::Auto)).unwrap();
+    assert!((exact.spline.knot_position_mm(3) - Vector3::new(525.0, 0.0, 0.0)).norm() < 1e-6);
+}
