@@ -3,7 +3,10 @@
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use phshape::ModeChoice;
+use phshape_cli::commands::figure::reconstruction_figure;
 use phshape_cli::commands::reconstruct::{run_pose, PoseResult, Settings};
+use phshape_cli::plot::{render_svg, write_figure};
+use phshape_cli::pose::PoseFile;
 use phshape_cli::spec::KnotSpec;
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
@@ -20,9 +23,10 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Format {
     Json,
+    Csv,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -94,6 +98,14 @@ enum StudyCommand {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Reconstruct built-in PyElastica poses from vision, IMUs and both: an error table and a
+    /// figure, with no files needed.
+    #[command(after_help = "Example:\n  phshape demo --plot demo.svg")]
+    Demo {
+        /// The figure to write (.png or .svg).
+        #[arg(long, default_value = "demo.png")]
+        plot: PathBuf,
+    },
     /// Robustness and occlusion studies (the paper's Tables I-III and Figs. 4-6).
     Study {
         #[command(subcommand)]
@@ -124,7 +136,7 @@ enum Command {
         /// IMU tangent noise, one standard deviation, degrees (noise-aware estimate; default 2.5).
         #[arg(long, value_name = "DEG")]
         sigma_tangent_deg: Option<f64>,
-        /// Output format.
+        /// Output format: json (the contract below), or csv (columns arc_length,x,y,z of the samples; a leading frame column for streams).
         #[arg(long, value_enum, default_value = "json")]
         format: Format,
         /// Curve model: planar when all data lie in the x-y plane (auto), or forced.
@@ -133,20 +145,57 @@ enum Command {
         /// Write the output here instead of stdout.
         #[arg(short, long)]
         output: Option<PathBuf>,
+        /// Draw the reconstruction, the sensors and the ground truth to this figure (.svg or .png; single pose files only).
+        #[arg(long, value_name = "PATH")]
+        plot: Option<PathBuf>,
     },
 }
 
-fn write_result(out: &mut dyn Write, result: &PoseResult, pretty: bool) -> anyhow::Result<()> {
-    if pretty {
-        serde_json::to_writer_pretty(&mut *out, result)?;
-    } else {
-        serde_json::to_writer(&mut *out, result)?;
+fn write_result(
+    out: &mut dyn Write,
+    result: &PoseResult,
+    format: Format,
+    frame: Option<usize>,
+) -> anyhow::Result<()> {
+    match format {
+        Format::Json => {
+            if frame.is_some() {
+                serde_json::to_writer(&mut *out, result)?;
+            } else {
+                serde_json::to_writer_pretty(&mut *out, result)?;
+            }
+            writeln!(out)?;
+        }
+        Format::Csv => {
+            let Some(samples) = &result.samples else {
+                return Ok(());
+            };
+            for (s, p) in samples.arc_length.iter().zip(&samples.position) {
+                if let Some(frame) = frame {
+                    write!(out, "{frame},")?;
+                }
+                writeln!(out, "{s},{},{},{}", p[0], p[1], p[2])?;
+            }
+        }
     }
-    writeln!(out)?;
     Ok(())
 }
 
-fn reconstruct(input: &str, settings: &Settings, output: Option<&PathBuf>) -> anyhow::Result<bool> {
+/// One line on stderr for a CSV output's pose that is not a converged reconstruction (JSON
+/// carries the status itself).
+fn warn_csv(format: Format, where_: &str, result: &PoseResult) {
+    if format == Format::Csv && result.status != "converged" {
+        eprintln!("phshape: {where_}: {}: {}", result.status, result.message);
+    }
+}
+
+fn reconstruct(
+    input: &str,
+    settings: &Settings,
+    output: Option<&PathBuf>,
+    format: Format,
+    plot: Option<&std::path::Path>,
+) -> anyhow::Result<bool> {
     let mut out: Box<dyn Write> = match output {
         Some(path) => Box::new(std::io::BufWriter::new(
             std::fs::File::create(path)
@@ -157,6 +206,10 @@ fn reconstruct(input: &str, settings: &Settings, output: Option<&PathBuf>) -> an
     let mut any_invalid = false;
     let is_stream = input == "-" || input.ends_with(".jsonl");
     if is_stream {
+        anyhow::ensure!(
+            plot.is_none(),
+            "--plot draws one pose: give a .json pose file, not a stream"
+        );
         let reader: Box<dyn BufRead> = if input == "-" {
             Box::new(std::io::stdin().lock())
         } else {
@@ -164,6 +217,9 @@ fn reconstruct(input: &str, settings: &Settings, output: Option<&PathBuf>) -> an
                 std::fs::File::open(input).with_context(|| format!("cannot read {input}"))?;
             Box::new(std::io::BufReader::new(file))
         };
+        if format == Format::Csv {
+            writeln!(out, "frame,arc_length,x,y,z")?;
+        }
         for (index, line) in reader.lines().enumerate() {
             let line = line.with_context(|| format!("{input}: cannot read line {}", index + 1))?;
             if line.trim().is_empty() {
@@ -174,7 +230,8 @@ fn reconstruct(input: &str, settings: &Settings, output: Option<&PathBuf>) -> an
                 any_invalid = true;
                 result.message = format!("{input}: line {}: {}", index + 1, result.message);
             }
-            write_result(&mut out, &result, false)?;
+            warn_csv(format, &format!("{input}: line {}", index + 1), &result);
+            write_result(&mut out, &result, format, Some(index + 1))?;
             out.flush()?;
         }
     } else {
@@ -184,7 +241,20 @@ fn reconstruct(input: &str, settings: &Settings, output: Option<&PathBuf>) -> an
             any_invalid = true;
             result.message = format!("{input}: {}", result.message);
         }
-        write_result(&mut out, &result, true)?;
+        warn_csv(format, input, &result);
+        if format == Format::Csv {
+            writeln!(out, "arc_length,x,y,z")?;
+        }
+        write_result(&mut out, &result, format, None)?;
+        if let Some(path) = plot {
+            match PoseFile::parse(&text)
+                .ok()
+                .and_then(|pose| reconstruction_figure(&pose, settings, &result))
+            {
+                Some(figure) => write_figure(path, &render_svg(&figure))?,
+                None => eprintln!("phshape: {input}: nothing to draw ({})", result.message),
+            }
+        }
     }
     out.flush()?;
     Ok(!any_invalid)
@@ -246,9 +316,10 @@ fn main() -> ExitCode {
             exact,
             sigma_position_mm,
             sigma_tangent_deg,
-            format: Format::Json,
+            format,
             mode,
             output,
+            plot,
         } => {
             let settings = Settings {
                 positions,
@@ -263,8 +334,12 @@ fn main() -> ExitCode {
                     ModeArg::Spatial => ModeChoice::Spatial,
                 },
             };
-            reconstruct(&input, &settings, output.as_ref())
+            reconstruct(&input, &settings, output.as_ref(), format, plot.as_deref())
         }
+        Command::Demo { plot } => phshape_cli::commands::demo::run(&plot).map(|table| {
+            print!("{table}");
+            true
+        }),
     };
     match outcome {
         Ok(true) => ExitCode::SUCCESS,

@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use std::fmt::Write;
 
 /// One polyline of a figure.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Series {
     /// Points, mm.
     pub points: Vec<Vector3<f64>>,
@@ -20,6 +20,8 @@ pub struct Series {
     pub dashed: bool,
     /// Draw a dot at every point (knots).
     pub markers: bool,
+    /// Draw the points as separate segments `(p0, p1), (p2, p3), ...` (tangent arrows).
+    pub segments: bool,
     /// Legend entry.
     pub label: Option<String>,
 }
@@ -34,6 +36,7 @@ impl Series {
             opacity: 1.0,
             dashed: false,
             markers: false,
+            segments: false,
             label: None,
         }
     }
@@ -46,7 +49,7 @@ impl Series {
 }
 
 /// A figure: one panel (x-y) for planar data, two (x-y and x-z) for spatial data.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Figure {
     /// Title above the panels.
     pub title: String,
@@ -226,6 +229,19 @@ pub fn render_svg(figure: &Figure) -> String {
         } else {
             ""
         };
+        if s.markers {
+            let _ = write!(
+                out,
+                r#"<circle cx="{:.1}" cy="{y:.1}" r="3.5" fill="{}"/><text x="{:.1}" y="{:.1}" font-size="13">{}</text>"#,
+                MARGIN_L + 15.0,
+                s.color,
+                MARGIN_L + 38.0,
+                y + 4.0,
+                escape(s.label.as_deref().unwrap_or_default())
+            );
+            y += 24.0;
+            continue;
+        }
         let _ = write!(
             out,
             r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{}" stroke-width="{}" stroke-opacity="{}"{dash}/><text x="{:.1}" y="{:.1}" font-size="13">{}</text>"#,
@@ -278,9 +294,111 @@ mod tests {
     }
 
     #[test]
+    fn png_figures_have_pixels_and_text() {
+        let curve: Vec<Vector3<f64>> = (0..10)
+            .map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, 0.0))
+            .collect();
+        let figure = Figure {
+            title: "PNG".into(),
+            series: vec![Series::line(curve, "black", 2.0).labelled("truth")],
+            spatial: false,
+        };
+        let png = render_png(&render_svg(&figure)).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        assert!(png.len() > 5_000, "{} bytes", png.len());
+        let grid = render_grid(&[figure.clone(), figure], 2);
+        assert!(render_png(&grid).unwrap().len() > 5_000);
+    }
+
+    #[test]
     fn tick_steps_are_nice() {
         assert_eq!(tick_step(525.0), 100.0);
         assert_eq!(tick_step(60.0), 10.0);
         assert_eq!(tick_step(9.0), 2.0);
     }
+}
+
+/// Several figures in rows of at most `columns`, each at its own size, as one SVG document.
+pub fn render_grid(figures: &[Figure], columns: usize) -> String {
+    let columns = columns.max(1);
+    let rendered: Vec<String> = figures.iter().map(render_svg).collect();
+    let size = |svg: &str, key: &str| -> f64 {
+        let start = svg
+            .find(&format!("{key}=\""))
+            .map(|i| i + key.len() + 2)
+            .unwrap_or(0);
+        svg[start..]
+            .split('"')
+            .next()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.0)
+    };
+    let mut placed = Vec::with_capacity(rendered.len());
+    let (mut width, mut height) = (0.0f64, 0.0f64);
+    for row in rendered.chunks(columns) {
+        let mut x = 0.0;
+        let row_height = row
+            .iter()
+            .map(|svg| size(svg, "height"))
+            .fold(0.0, f64::max);
+        for svg in row {
+            placed.push(svg.trim_end().replacen(
+                "<svg ",
+                &format!(r#"<svg x="{x:.0}" y="{height:.0}" "#),
+                1,
+            ));
+            x += size(svg, "width");
+        }
+        width = width.max(x);
+        height += row_height;
+    }
+    let mut out = format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    for svg in placed {
+        out.push_str(&svg);
+    }
+    out.push_str("</svg>\n");
+    out
+}
+
+/// The DejaVu Sans font (Bitstream Vera license, `assets/fonts/DejaVu-LICENSE.txt`), built in so
+/// that PNG figures have the same text on every machine.
+const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+/// Rasterizes an SVG document of [`render_svg`] to PNG bytes.
+pub fn render_png(svg: &str) -> anyhow::Result<Vec<u8>> {
+    let mut options = resvg::usvg::Options::default();
+    {
+        let fonts = std::sync::Arc::make_mut(&mut options.fontdb);
+        fonts.load_font_data(FONT.to_vec());
+        fonts.set_sans_serif_family("DejaVu Sans");
+    }
+    options.font_family = "DejaVu Sans".into();
+    let tree = resvg::usvg::Tree::from_str(svg, &options)?;
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height())
+        .ok_or_else(|| anyhow::anyhow!("empty figure"))?;
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::default(),
+        &mut pixmap.as_mut(),
+    );
+    Ok(pixmap.encode_png()?)
+}
+
+/// Writes `svg` to `path` as SVG or PNG, by the path's extension.
+pub fn write_figure(path: &std::path::Path, svg: &str) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let bytes = match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("svg") => svg.as_bytes().to_vec(),
+        Some("png") => render_png(svg)?,
+        _ => anyhow::bail!("{}: a figure must end in .svg or .png", path.display()),
+    };
+    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }

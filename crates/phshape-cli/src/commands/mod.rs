@@ -1,4 +1,6 @@
 //! One module per `phshape` subcommand.
 
+pub mod demo;
+pub mod figure;
 pub mod reconstruct;
 pub mod study;
