@@ -260,64 +260,6 @@ pub fn render_svg(figure: &Figure) -> String {
     out
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn renders_panels_series_and_legend() {
-        let curve: Vec<Vector3<f64>> = (0..10)
-            .map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, i as f64))
-            .collect();
-        let figure = Figure {
-            title: "a <test>".into(),
-            series: vec![
-                Series::line(curve.clone(), "black", 2.0).labelled("truth"),
-                Series {
-                    markers: true,
-                    ..Series::line(curve, "red", 1.0)
-                },
-            ],
-            spatial: true,
-        };
-        let svg = render_svg(&figure);
-        assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"));
-        assert!(svg.contains("a &lt;test&gt;"));
-        assert_eq!(
-            svg.matches("<polyline").count(),
-            2,
-            "one curve in each of two panels"
-        );
-        assert_eq!(svg.matches("<circle").count(), 20);
-        assert!(svg.contains("x (mm)") && svg.contains("z (mm)") && svg.contains(">truth<"));
-        assert!(!svg.contains("NaN"));
-    }
-
-    #[test]
-    fn png_figures_have_pixels_and_text() {
-        let curve: Vec<Vector3<f64>> = (0..10)
-            .map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, 0.0))
-            .collect();
-        let figure = Figure {
-            title: "PNG".into(),
-            series: vec![Series::line(curve, "black", 2.0).labelled("truth")],
-            spatial: false,
-        };
-        let png = render_png(&render_svg(&figure)).unwrap();
-        assert_eq!(&png[1..4], b"PNG");
-        assert!(png.len() > 5_000, "{} bytes", png.len());
-        let grid = render_grid(&[figure.clone(), figure], 2);
-        assert!(render_png(&grid).unwrap().len() > 5_000);
-    }
-
-    #[test]
-    fn tick_steps_are_nice() {
-        assert_eq!(tick_step(525.0), 100.0);
-        assert_eq!(tick_step(60.0), 10.0);
-        assert_eq!(tick_step(9.0), 2.0);
-    }
-}
-
 /// Several figures in rows of at most `columns`, each at its own size, as one SVG document.
 pub fn render_grid(figures: &[Figure], columns: usize) -> String {
     let columns = columns.max(1);
@@ -401,4 +343,62 @@ pub fn write_figure(path: &std::path::Path, svg: &str) -> anyhow::Result<()> {
         _ => anyhow::bail!("{}: a figure must end in .svg or .png", path.display()),
     };
     std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_panels_series_and_legend() {
+        let curve: Vec<Vector3<f64>> = (0..10)
+            .map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, i as f64))
+            .collect();
+        let figure = Figure {
+            title: "a <test>".into(),
+            series: vec![
+                Series::line(curve.clone(), "black", 2.0).labelled("truth"),
+                Series {
+                    markers: true,
+                    ..Series::line(curve, "red", 1.0)
+                },
+            ],
+            spatial: true,
+        };
+        let svg = render_svg(&figure);
+        assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"));
+        assert!(svg.contains("a &lt;test&gt;"));
+        assert_eq!(
+            svg.matches("<polyline").count(),
+            2,
+            "one curve in each of two panels"
+        );
+        assert_eq!(svg.matches("<circle").count(), 20);
+        assert!(svg.contains("x (mm)") && svg.contains("z (mm)") && svg.contains(">truth<"));
+        assert!(!svg.contains("NaN"));
+    }
+
+    #[test]
+    fn png_figures_have_pixels_and_text() {
+        let curve: Vec<Vector3<f64>> = (0..10)
+            .map(|i| Vector3::new(i as f64 * 50.0, (i * i) as f64, 0.0))
+            .collect();
+        let figure = Figure {
+            title: "PNG".into(),
+            series: vec![Series::line(curve, "black", 2.0).labelled("truth")],
+            spatial: false,
+        };
+        let png = render_png(&render_svg(&figure)).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        assert!(png.len() > 5_000, "{} bytes", png.len());
+        let grid = render_grid(&[figure.clone(), figure], 2);
+        assert!(render_png(&grid).unwrap().len() > 5_000);
+    }
+
+    #[test]
+    fn tick_steps_are_nice() {
+        assert_eq!(tick_step(525.0), 100.0);
+        assert_eq!(tick_step(60.0), 10.0);
+        assert_eq!(tick_step(9.0), 2.0);
+    }
 }
