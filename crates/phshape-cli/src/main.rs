@@ -148,6 +148,9 @@ enum Command {
         /// Draw the reconstruction, the sensors and the ground truth to this figure (.svg or .png; single pose files only).
         #[arg(long, value_name = "PATH")]
         plot: Option<PathBuf>,
+        /// A robot description (TOML); INPUT is then a sensor time series (CSV, or '-' for stdin), one frame per row.
+        #[arg(long, value_name = "ROBOT.toml")]
+        robot: Option<PathBuf>,
     },
 }
 
@@ -260,6 +263,89 @@ fn reconstruct(
     Ok(!any_invalid)
 }
 
+/// `reconstruct --robot`: one result per CSV frame, written as soon as it is solved.
+fn reconstruct_frames(
+    robot_path: &std::path::Path,
+    input: &str,
+    mut settings: Settings,
+    output: Option<&PathBuf>,
+    format: Format,
+) -> anyhow::Result<bool> {
+    use phshape_cli::frames::FrameReader;
+    use phshape_cli::robot::Robot;
+    use phshape_cli::InputError;
+    let robot = Robot::load(robot_path).map_err(InputError)?;
+    if let Some(noise) = &robot.noise {
+        settings.sigma_position_mm = settings.sigma_position_mm.or(noise.position_sigma_mm);
+        settings.sigma_tangent_deg = settings.sigma_tangent_deg.or(noise.tangent_sigma_deg);
+    }
+    let (reader, size): (Box<dyn std::io::Read>, Option<u64>) = if input == "-" {
+        (Box::new(std::io::stdin().lock()), None)
+    } else {
+        let file = std::fs::File::open(input).with_context(|| format!("cannot read {input}"))?;
+        let size = file.metadata().ok().map(|m| m.len());
+        (Box::new(file), size)
+    };
+    let frames =
+        FrameReader::new(&robot, reader).map_err(|e| InputError(e.context(input.to_string())))?;
+    let mut out: Box<dyn Write> = match output {
+        Some(path) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?,
+        )),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
+    // A progress bar over the file's lines, drawn only when stderr is a terminal.
+    let bar = indicatif::ProgressBar::new(size.map_or(0, |_| count_lines(input)));
+    if format == Format::Csv {
+        writeln!(out, "time,arc_length,x,y,z")?;
+    }
+    let mut any_invalid = false;
+    for frame in frames {
+        bar.inc(1);
+        let result = match frame {
+            Ok(frame) => {
+                let mut result = phshape_cli::commands::reconstruct::run_measurements(
+                    Some(format!("frame at line {}", frame.line)),
+                    &frame.measurements,
+                    None,
+                    &settings,
+                )
+                .unwrap_or_else(|e| {
+                    PoseResult::invalid(None, format!("{input}: line {}: {e:#}", frame.line))
+                });
+                result.time = Some(frame.time);
+                result
+            }
+            Err((_, e)) => PoseResult::invalid(None, format!("{input}: {e:#}")),
+        };
+        any_invalid |= result.is_invalid();
+        match format {
+            Format::Json => {
+                serde_json::to_writer(&mut out, &result)?;
+                writeln!(out)?;
+            }
+            Format::Csv => {
+                warn_csv(format, input, &result);
+                if let (Some(samples), Some(time)) = (&result.samples, result.time) {
+                    for (s, p) in samples.arc_length.iter().zip(&samples.position) {
+                        writeln!(out, "{time},{s},{},{},{}", p[0], p[1], p[2])?;
+                    }
+                }
+            }
+        }
+        out.flush()?;
+    }
+    bar.finish_and_clear();
+    Ok(!any_invalid)
+}
+
+fn count_lines(path: &str) -> u64 {
+    std::fs::read(path).map_or(0, |b| {
+        b.iter().filter(|&&c| c == b'\n').count().saturating_sub(1) as u64
+    })
+}
+
 fn run_study(study: StudyCommand) -> anyhow::Result<bool> {
     use phshape_cli::commands::study;
     let report = match study {
@@ -320,6 +406,7 @@ fn main() -> ExitCode {
             mode,
             output,
             plot,
+            robot,
         } => {
             let settings = Settings {
                 positions,
@@ -334,7 +421,12 @@ fn main() -> ExitCode {
                     ModeArg::Spatial => ModeChoice::Spatial,
                 },
             };
-            reconstruct(&input, &settings, output.as_ref(), format, plot.as_deref())
+            match robot {
+                Some(robot) => {
+                    reconstruct_frames(&robot, &input, settings, output.as_ref(), format)
+                }
+                None => reconstruct(&input, &settings, output.as_ref(), format, plot.as_deref()),
+            }
         }
         Command::Demo { plot } => phshape_cli::commands::demo::run(&plot).map(|table| {
             print!("{table}");
@@ -346,7 +438,11 @@ fn main() -> ExitCode {
         Ok(false) => ExitCode::from(2),
         Err(e) => {
             eprintln!("phshape: {e:#}");
-            ExitCode::from(1)
+            if e.downcast_ref::<phshape_cli::InputError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
         }
     }
 }

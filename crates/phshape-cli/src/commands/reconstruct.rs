@@ -145,6 +145,9 @@ pub struct ErrorsOut {
 pub struct PoseResult {
     /// The pose's name (null when unnamed or unreadable).
     pub name: Option<String>,
+    /// The frame's time, for sensor time series.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time: Option<f64>,
     /// `converged`, `not_converged`, `infeasible` or `invalid_input`.
     pub status: &'static str,
     /// Why, when not converged.
@@ -171,6 +174,7 @@ impl PoseResult {
     pub fn invalid(name: Option<String>, message: String) -> Self {
         Self {
             name,
+            time: None,
             status: "invalid_input",
             message,
             segment_lengths: None,
@@ -238,12 +242,23 @@ pub fn run_pose(text: &str, settings: &Settings) -> PoseResult {
 fn run_parsed(pose: &PoseFile, settings: &Settings) -> anyhow::Result<PoseResult> {
     let measurements = measurements(pose, settings)?;
     let ground_truth = pose.ground_truth()?;
+    run_measurements(pose.name.clone(), &measurements, ground_truth, settings)
+}
+
+/// Reconstructs validated measurements into the JSON contract's result, with errors against
+/// `ground_truth` when given.
+pub fn run_measurements(
+    name: Option<String>,
+    measurements: &Measurements,
+    ground_truth: Option<crate::pose::GroundTruth>,
+    settings: &Settings,
+) -> anyhow::Result<PoseResult> {
     let options = ReconstructOptions {
         mode: settings.mode,
         estimator: settings.estimator()?,
         ..ReconstructOptions::default()
     };
-    let shape = reconstruct(&measurements, &options)?;
+    let shape = reconstruct(measurements, &options)?;
     let spline = &shape.spline;
     let n = spline.num_segments();
     let samples = spline.sample_uniform(settings.samples);
@@ -260,7 +275,8 @@ fn run_parsed(pose: &PoseFile, settings: &Settings) -> anyhow::Result<PoseResult
     });
     let report = &shape.report;
     Ok(PoseResult {
-        name: pose.name.clone(),
+        name,
+        time: None,
         status: report.status.as_str(),
         message: report.message.clone(),
         segment_lengths: Some(measurements.segment_lengths_mm().to_vec()),
