@@ -113,7 +113,7 @@ enum Command {
     },
     /// Reconstruct the backbone of each pose in a file or stream.
     #[command(
-        after_help = "Example:\n  phshape reconstruct ../shared/data/elastica/planar_c_pos.json --positions 1,2,4 --tangents none\n\nExit codes: 0 every pose was read, 2 some pose was invalid input, 1 an internal failure."
+        after_help = "Examples:\n  phshape reconstruct ../shared/data/elastica/planar_c_pos.json --positions 1,2,4 --tangents none\n  phshape reconstruct crates/phshape-cli/tests/data/planar_c_pos_stations.json --plot shape.png\n  phshape reconstruct --robot examples/robot.toml examples/frames.csv --format csv\n\nExit codes: 0 every pose was read, 2 some input was invalid (its output line or stderr says why), 1 an internal failure."
     )]
     Reconstruct {
         /// A pose file (.json, one pose) or a pose stream (.jsonl, one pose per line; '-' reads JSON lines from stdin).
@@ -136,7 +136,7 @@ enum Command {
         /// IMU tangent noise, one standard deviation, degrees (noise-aware estimate; default 2.5).
         #[arg(long, value_name = "DEG")]
         sigma_tangent_deg: Option<f64>,
-        /// Output format: json (the contract below), or csv (columns arc_length,x,y,z of the samples; a leading frame column for streams).
+        /// Output format: json (one object per pose: status, knots, samples, report, errors against ground truth), or csv (columns arc_length,x,y,z of the samples; a leading frame column for streams).
         #[arg(long, value_enum, default_value = "json")]
         format: Format,
         /// Curve model: planar when all data lie in the x-y plane (auto), or forced.
@@ -209,10 +209,12 @@ fn reconstruct(
     let mut any_invalid = false;
     let is_stream = input == "-" || input.ends_with(".jsonl");
     if is_stream {
-        anyhow::ensure!(
-            plot.is_none(),
-            "--plot draws one pose: give a .json pose file, not a stream"
-        );
+        if plot.is_some() {
+            return Err(phshape_cli::InputError(anyhow::anyhow!(
+                "--plot draws one pose: give a .json pose file, not a stream"
+            ))
+            .into());
+        }
         let reader: Box<dyn BufRead> = if input == "-" {
             Box::new(std::io::stdin().lock())
         } else {

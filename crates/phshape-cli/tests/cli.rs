@@ -360,3 +360,211 @@ fn a_study_without_ground_truth_for_occlusion_says_so() {
     assert_eq!(run.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&run.stderr).contains("needs ground truth"));
 }
+
+fn repo(path: &str) -> String {
+    format!("{}/../../{path}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn a_robot_and_a_sensor_log_give_one_result_per_frame() {
+    let out = phshape(&[
+        "reconstruct",
+        "--robot",
+        &repo("examples/robot.toml"),
+        &repo("examples/frames.csv"),
+        "--samples",
+        "5",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines = json_lines(&out);
+    assert_eq!(lines.len(), 10);
+    // Frame 1 is planar_c_pos with every sensor; frame 2 the same pose with knots 2 and 3
+    // occluded and the tip IMU dropped. Both tips are where PyElastica put them.
+    for (i, line) in lines.iter().take(2).enumerate() {
+        assert_eq!(line["status"], "converged", "{line}");
+        assert!((line["time"].as_f64().unwrap() - 0.02 * i as f64).abs() < 1e-12);
+        let tip = &line["knots"]["position"][3];
+        let error = ((tip[0].as_f64().unwrap() - 468.328421).powi(2)
+            + (tip[1].as_f64().unwrap() - 208.29454).powi(2))
+        .sqrt();
+        assert!(error < 0.1, "frame {i}: tip off by {error} mm");
+    }
+    // The helix frames are spatial.
+    assert!(lines[8]["knots"]["position"][3][2].as_f64().unwrap() < -70.0);
+    let csv = phshape(&[
+        "reconstruct",
+        "--robot",
+        &repo("examples/robot.toml"),
+        &repo("examples/frames.csv"),
+        "--samples",
+        "5",
+        "--format",
+        "csv",
+    ]);
+    let text = String::from_utf8_lossy(&csv.stdout);
+    assert_eq!(text.lines().next(), Some("time,arc_length,x,y,z"));
+    assert_eq!(text.lines().count(), 1 + 10 * 5);
+}
+
+#[test]
+fn bad_frames_are_named_and_the_run_goes_on() {
+    let dir = std::env::temp_dir().join(format!("phshape-frames-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let frames = std::fs::read_to_string(repo("examples/frames.csv")).unwrap();
+    let mut lines: Vec<&str> = frames.lines().take(3).collect();
+    lines.insert(2, "0.01,0,0,0,0.5,0.5,0.5,0.5,oops");
+    let path = dir.join("frames.csv");
+    std::fs::write(&path, lines.join("\n")).unwrap();
+    let out = phshape(&[
+        "reconstruct",
+        "--robot",
+        &repo("examples/robot.toml"),
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let results = json_lines(&out);
+    assert_eq!(results.len(), 3);
+    assert_eq!(results[0]["status"], "converged");
+    assert_eq!(results[1]["status"], "invalid_input");
+    assert!(
+        results[1]["message"]
+            .as_str()
+            .unwrap()
+            .contains("line 3: 9 cells, but the header has 29 columns"),
+        "{}",
+        results[1]["message"]
+    );
+    assert_eq!(results[2]["status"], "converged");
+    // A robot file with a typo stops the run with exit code 2 and names the key.
+    let robot = std::fs::read_to_string(repo("examples/robot.toml"))
+        .unwrap()
+        .replacen("marker = true", "markers = true", 1);
+    let bad_robot = dir.join("robot.toml");
+    std::fs::write(&bad_robot, robot).unwrap();
+    let out = phshape(&[
+        "reconstruct",
+        "--robot",
+        bad_robot.to_str().unwrap(),
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("robot.toml") && stderr.contains("markers") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn malformed_poses_get_one_line_naming_what_was_wrong() {
+    let pose: Value =
+        serde_json::from_str(&std::fs::read_to_string(data("planar_c_pos_stations.json")).unwrap())
+            .unwrap();
+    let mut wrong_type = pose.clone();
+    wrong_type["segment_lengths"] = Value::String("long".into());
+    let mut wrong_vector = pose.clone();
+    wrong_vector["knots"]["tangent"][2] = serde_json::json!([1.0]);
+    let mut zero_tangent = pose.clone();
+    zero_tangent["knots"]["tangent"][1] = serde_json::json!([0.0, 0.0, 0.0]);
+    let cases = [
+        (
+            wrong_type.to_string(),
+            "invalid type: string \"long\", expected a sequence",
+        ),
+        (
+            wrong_vector.to_string(),
+            "knots.tangent[2] (knot 3): expected [x, y, z] or [x, y], found 1 numbers",
+        ),
+        (
+            zero_tangent.to_string(),
+            "knot 2: tangent [0.0, 0.0, 0.0] has no direction",
+        ),
+        (
+            pose.to_string().replace("175.0", "1e999"),
+            "number out of range",
+        ),
+    ];
+    let stream: String = cases.iter().map(|(line, _)| format!("{line}\n")).collect();
+    let path = std::env::temp_dir().join(format!("phshape-malformed-{}.jsonl", std::process::id()));
+    std::fs::write(&path, stream).unwrap();
+    let out = phshape(&["reconstruct", path.to_str().unwrap()]);
+    std::fs::remove_file(&path).ok();
+    assert_eq!(out.status.code(), Some(2));
+    let lines = json_lines(&out);
+    assert_eq!(lines.len(), cases.len());
+    for (i, (line, (_, expected))) in lines.iter().zip(&cases).enumerate() {
+        let message = line["message"].as_str().unwrap();
+        assert_eq!(line["status"], "invalid_input");
+        assert!(
+            message.contains(&format!("line {}", i + 1)) && message.contains(expected),
+            "{message}"
+        );
+    }
+}
+
+#[test]
+fn the_demo_runs_offline_and_draws_its_figure() {
+    for figure in ["demo.png", "demo.svg"] {
+        let path = std::env::temp_dir().join(format!("phshape-{}-{figure}", std::process::id()));
+        let out = phshape(&["demo", "--plot", path.to_str().unwrap()]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let table = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(
+            table
+                .lines()
+                .filter(|l| l.starts_with("| planar_") || l.starts_with("| spatial_"))
+                .count(),
+            5
+        );
+        assert!(!table.contains("not_converged") && !table.contains("invalid"));
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(bytes.len() > 10_000, "{figure}: {} bytes", bytes.len());
+        std::fs::remove_file(&path).ok();
+    }
+}
+
+#[test]
+fn a_single_pose_can_be_plotted_and_written_as_csv() {
+    let dir = std::env::temp_dir().join(format!("phshape-plot-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let figure = dir.join("shape.png");
+    let out = phshape(&[
+        "reconstruct",
+        &data("planar_c_pos_stations.json"),
+        "--format",
+        "csv",
+        "--samples",
+        "7",
+        "--plot",
+        figure.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(text.lines().next(), Some("arc_length,x,y,z"));
+    assert_eq!(rows.len(), 7);
+    assert!((rows[6][0] - 525.0).abs() < 1e-8 && (rows[6][1] - 468.33).abs() < 0.1);
+    assert!(std::fs::metadata(&figure).unwrap().len() > 10_000);
+    let bad = phshape(&[
+        "reconstruct",
+        &data("stream.jsonl"),
+        "--plot",
+        figure.to_str().unwrap(),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--plot draws one pose"));
+    std::fs::remove_dir_all(&dir).ok();
+}
