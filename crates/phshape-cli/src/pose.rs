@@ -181,7 +181,9 @@ pub fn pose_files_in(dir: &std::path::Path) -> anyhow::Result<Vec<std::path::Pat
     Ok(files)
 }
 
-/// Reads a file into a string, naming it on failure.
+/// Reads a file into a string, naming it on failure (an [`crate::InputError`]: exit code 2).
 pub fn read_file(path: &std::path::Path) -> anyhow::Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+    std::fs::read_to_string(path).map_err(|e| {
+        crate::InputError(anyhow::anyhow!("cannot read {}: {e}", path.display())).into()
+    })
 }

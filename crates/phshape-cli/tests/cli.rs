@@ -210,7 +210,11 @@ fn a_malformed_spec_or_missing_file_fails_with_a_message() {
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("'x' is not a knot number"));
     let out = phshape(&["reconstruct", "/nonexistent/pose.json"]);
-    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a missing input file is bad input"
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         stderr.contains("cannot read /nonexistent/pose.json"),
@@ -567,4 +571,59 @@ fn a_single_pose_can_be_plotted_and_written_as_csv() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--plot draws one pose"));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Every number of `actual` within `tolerance` of `golden`, recursively; other values equal.
+fn assert_close(golden: &Value, actual: &Value, tolerance: f64, path: &str) {
+    match (golden, actual) {
+        (Value::Number(g), Value::Number(a)) => {
+            let (g, a) = (g.as_f64().unwrap(), a.as_f64().unwrap());
+            assert!(
+                (g - a).abs() <= tolerance * g.abs().max(1.0),
+                "{path}: {a} vs golden {g}"
+            );
+        }
+        (Value::Array(g), Value::Array(a)) => {
+            assert_eq!(g.len(), a.len(), "{path}: length");
+            for (i, (g, a)) in g.iter().zip(a).enumerate() {
+                assert_close(g, a, tolerance, &format!("{path}[{i}]"));
+            }
+        }
+        (Value::Object(g), Value::Object(a)) => {
+            for (key, g) in g {
+                assert_close(
+                    g,
+                    a.get(key).unwrap_or(&Value::Null),
+                    tolerance,
+                    &format!("{path}.{key}"),
+                );
+            }
+        }
+        _ => assert_eq!(golden, actual, "{path}"),
+    }
+}
+
+#[test]
+fn the_exact_reconstruction_matches_its_golden_output() {
+    let out = phshape(&[
+        "reconstruct",
+        "--exact",
+        "--samples",
+        "11",
+        &data("planar_c_pos_stations.json"),
+    ]);
+    let actual: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let golden: Value = serde_json::from_str(
+        &std::fs::read_to_string(data("planar_c_pos_stations.exact.golden.json")).unwrap(),
+    )
+    .unwrap();
+    // Compared numerically (solver roundoff may differ across machines), without the timing
+    // and the iteration count.
+    let strip = |mut v: Value| {
+        let report = v["report"].as_object_mut().unwrap();
+        report.remove("solve_time_us");
+        report.remove("iterations");
+        v
+    };
+    assert_close(&strip(golden), &strip(actual), 1e-6, "");
 }

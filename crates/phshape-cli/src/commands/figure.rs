@@ -83,6 +83,17 @@ pub fn reconstruction_figure(
         markers: true,
         ..Series::line(points(&knots.position), "#d62728", 1.0)
     });
+    let total = samples.arc_length.last().copied().unwrap_or(1.0);
+    let tangent_arrows = arrows(
+        &points(&knots.position),
+        &points(&knots.tangent),
+        0.07 * total,
+    );
+    series.push(Series {
+        segments: true,
+        opacity: 0.8,
+        ..Series::line(tangent_arrows, "#d62728", 1.5).labelled("reconstructed tangents")
+    });
     let spatial = samples.position.iter().any(|p| p[2].abs() > 1e-9);
     let name = result.name.clone().unwrap_or_default();
     let rms = result.errors.as_ref().map_or(String::new(), |e| {
