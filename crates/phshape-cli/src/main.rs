@@ -98,6 +98,31 @@ enum StudyCommand {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Reconstruct frames as they arrive (stdin, a file or a FIFO), each warm-started from the
+    /// previous one; one JSON line per frame, written at once.
+    #[command(
+        after_help = "Examples:\n  phshape track poses.jsonl\n  tail -f log.csv | phshape track --robot examples/robot.toml -\n\nInput: JSON lines in the pose schema, or with --robot the CSV rows of a sensor log (docs/robot-file.md). Missing sensors in a frame are normal; a bad frame is named on stderr and skipped. At the end of input or on Ctrl-C, prints the counts of good, degraded and bad frames and the latency p50, p99 and max to stderr."
+    )]
+    Track {
+        /// Frames: a file, a FIFO or '-' for stdin.
+        #[arg(default_value = "-")]
+        input: String,
+        /// A robot description (TOML): the input is then CSV rows of a sensor log.
+        #[arg(long, value_name = "ROBOT.toml")]
+        robot: Option<PathBuf>,
+        /// Output points uniform in arc length per frame.
+        #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        samples: u64,
+        /// Hard equality constraints instead of the noise-aware estimate.
+        #[arg(long)]
+        exact: bool,
+        /// Marker noise, mm (noise-aware estimate).
+        #[arg(long, value_name = "MM")]
+        sigma_position_mm: Option<f64>,
+        /// IMU noise, degrees (noise-aware estimate).
+        #[arg(long, value_name = "DEG")]
+        sigma_tangent_deg: Option<f64>,
+    },
     /// Reconstruct built-in PyElastica poses from vision, IMUs and both: an error table and a
     /// figure, with no files needed.
     #[command(after_help = "Example:\n  phshape demo --plot demo.svg")]
@@ -348,6 +373,47 @@ fn count_lines(path: &str) -> u64 {
     })
 }
 
+fn run_track(
+    input: &str,
+    robot_path: Option<&std::path::Path>,
+    mut settings: Settings,
+) -> anyhow::Result<bool> {
+    use phshape_cli::commands::track::{track, TrackStats};
+    use std::sync::{Arc, Mutex};
+    let robot = robot_path
+        .map(phshape_cli::robot::Robot::load)
+        .transpose()
+        .map_err(phshape_cli::InputError)?;
+    if let Some(noise) = robot.as_ref().and_then(|r| r.noise.as_ref()) {
+        settings.sigma_position_mm = settings.sigma_position_mm.or(noise.position_sigma_mm);
+        settings.sigma_tangent_deg = settings.sigma_tangent_deg.or(noise.tangent_sigma_deg);
+    }
+    settings.estimator().map_err(phshape_cli::InputError)?;
+    let stats = Arc::new(Mutex::new(TrackStats::default()));
+    {
+        let stats = Arc::clone(&stats);
+        // On Ctrl-C: the summary, then exit.
+        let _ = ctrlc::set_handler(move || {
+            if let Ok(s) = stats.lock() {
+                eprintln!("phshape track: {}", s.summary());
+            }
+            std::process::exit(130);
+        });
+    }
+    let reader: Box<dyn BufRead> = if input == "-" {
+        Box::new(std::io::BufReader::new(std::io::stdin()))
+    } else {
+        let file = std::fs::File::open(input)
+            .map_err(|e| phshape_cli::InputError(anyhow::anyhow!("cannot read {input}: {e}")))?;
+        Box::new(std::io::BufReader::new(file))
+    };
+    let mut out = std::io::stdout().lock();
+    track(reader, robot.as_ref(), &settings, &mut out, &stats)?;
+    let s = stats.lock().expect("stats lock");
+    eprintln!("phshape track: {}", s.summary());
+    Ok(s.bad == 0)
+}
+
 fn run_study(study: StudyCommand) -> anyhow::Result<bool> {
     use phshape_cli::commands::study;
     let report = match study {
@@ -396,6 +462,23 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
         Command::Study { study } => run_study(study),
+        Command::Track {
+            input,
+            robot,
+            samples,
+            exact,
+            sigma_position_mm,
+            sigma_tangent_deg,
+        } => {
+            let settings = Settings {
+                samples: samples as usize,
+                exact,
+                sigma_position_mm,
+                sigma_tangent_deg,
+                ..Settings::select(KnotSpec::All, KnotSpec::All)
+            };
+            run_track(&input, robot.as_deref(), settings)
+        }
         Command::Reconstruct {
             input,
             positions,

@@ -627,3 +627,141 @@ fn the_exact_reconstruction_matches_its_golden_output() {
     };
     assert_close(&strip(golden), &strip(actual), 1e-6, "");
 }
+
+/// A pose line of a circular arc of `radius` (525 mm, three segments), with the markers and
+/// IMUs in `drop` missing.
+fn arc_pose(radius: f64, drop: &[usize], name: &str) -> String {
+    let s = [0.0, 175.0, 350.0, 525.0];
+    let position: Vec<Value> = s
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            if drop.contains(&k) && k > 0 {
+                Value::Null
+            } else {
+                serde_json::json!([
+                    radius * (s / radius).sin(),
+                    radius * (1.0 - (s / radius).cos()),
+                    0.0
+                ])
+            }
+        })
+        .collect();
+    let tangent: Vec<Value> = s
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            if drop.contains(&(k + 10)) {
+                Value::Null
+            } else {
+                serde_json::json!([(s / radius).cos(), (s / radius).sin(), 0.0])
+            }
+        })
+        .collect();
+    serde_json::json!({"name": name, "segment_lengths": [175.0, 175.0, 175.0], "knots": {"position": position, "tangent": tangent}}).to_string()
+}
+
+#[test]
+fn tracking_a_moving_arm_through_dropouts_and_garbage() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+    let mut input = String::new();
+    let mut good_names = Vec::new();
+    for frame in 0..60 {
+        if frame % 17 == 5 {
+            input.push_str("{\"garbage\": \n");
+        }
+        // 20 % of the sensors drop out (markers 1-3 as 1..=3, IMUs as 10..=13).
+        let drop: Vec<usize> = (1..=3)
+            .chain(10..=13)
+            .filter(|_| rng.gen_bool(0.2))
+            .collect();
+        let name = format!("f{frame}");
+        input.push_str(&arc_pose(350.0 + 5.0 * frame as f64, &drop, &name));
+        input.push('\n');
+        good_names.push(name);
+    }
+    let mut child = Command::new(env!("CARGO_BIN_EXE_phshape"))
+        .args(["track", "-", "--samples", "21"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "garbage lines make the exit code 2"
+    );
+    let lines = json_lines(&out);
+    let names: Vec<&str> = lines.iter().map(|l| l["name"].as_str().unwrap()).collect();
+    assert_eq!(names, good_names, "every good frame, in order");
+    assert!(lines.iter().all(|l| l["status"] == "converged"));
+    // No branch flips: consecutive frames move the backbone by little.
+    for pair in lines.windows(2) {
+        let (a, b) = (
+            &pair[0]["samples"]["position"],
+            &pair[1]["samples"]["position"],
+        );
+        let jump = (0..21)
+            .map(|i| {
+                (0..3)
+                    .map(|c| (a[i][c].as_f64().unwrap() - b[i][c].as_f64().unwrap()).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            jump < 15.0,
+            "{} -> {}: {jump} mm",
+            pair[0]["name"],
+            pair[1]["name"]
+        );
+    }
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("line 6: invalid pose JSON"), "{stderr}");
+    let summary = stderr.lines().last().unwrap();
+    assert!(
+        summary.contains("64 frames:")
+            && summary.contains("4 bad")
+            && summary.contains("latency p50"),
+        "{summary}"
+    );
+}
+
+#[test]
+fn tracking_answers_each_frame_before_the_next_arrives() {
+    use std::io::BufRead;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_phshape"))
+        .args(["track", "--samples", "5"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
+    for frame in 0..5 {
+        writeln!(
+            stdin,
+            "{}",
+            arc_pose(400.0 + frame as f64, &[], &format!("live{frame}"))
+        )
+        .unwrap();
+        stdin.flush().unwrap();
+        // The answer arrives while stdin is still open.
+        let mut line = String::new();
+        stdout.read_line(&mut line).unwrap();
+        let v: Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(v["name"], format!("live{frame}"));
+    }
+    drop(stdin);
+    assert!(child.wait().unwrap().success());
+}

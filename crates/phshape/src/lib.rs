@@ -64,7 +64,8 @@ pub use metrics::{deviation, shape_errors, ShapeErrors};
 pub use ph::PhQuintic;
 pub use problem::{ConstraintKind, Energy, NoiseModel};
 pub use reconstruct::{
-    reconstruct, Estimator, ModeChoice, ReconstructOptions, Reconstruction, Report, Status,
+    reconstruct, reconstruct_from, Estimator, ModeChoice, ReconstructOptions, Reconstruction,
+    Report, Status,
 };
 pub use spline::{BackbonePoint, PhSpline};
 

@@ -287,6 +287,43 @@ pub fn reconstruct(
     measurements: &Measurements,
     options: &ReconstructOptions,
 ) -> Result<Reconstruction, Error> {
+    reconstruct_with_start(measurements, options, None)
+}
+
+/// [`reconstruct`] warm-started from `previous` (typically the last frame's backbone), for
+/// tracking: the solve starts from its coefficients instead of the tangent-only stage, which
+/// saves iterations and keeps the solution on the same branch from frame to frame. A
+/// `previous` of another number of segments, or a spatial one for a planar solve, is ignored.
+pub fn reconstruct_from(
+    measurements: &Measurements,
+    options: &ReconstructOptions,
+    previous: &PhSpline,
+) -> Result<Reconstruction, Error> {
+    reconstruct_with_start(measurements, options, Some(previous))
+}
+
+/// The unknown vector of `previous` in `layout` and scaled units, if it fits.
+fn warm_start(layout: Layout, previous: &PhSpline, unit_mm: f64) -> Option<Vec<f64>> {
+    if previous.num_segments() != layout.num_segments {
+        return None;
+    }
+    let scale = unit_mm.sqrt();
+    let planar_fits = |z: &nalgebra::Complex<f64>| z.im.abs() <= 1e-12 * (1.0 + z.re.abs());
+    if layout.mode == Mode::Planar && !previous.a().iter().chain(previous.b()).all(planar_fits) {
+        return None;
+    }
+    let mut x = vec![0.0; layout.num_variables()];
+    for (k, (a, b)) in previous.a().iter().zip(previous.b()).enumerate() {
+        layout.set_coefficient(&mut x, k, a / scale, b / scale);
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+fn reconstruct_with_start(
+    measurements: &Measurements,
+    options: &ReconstructOptions,
+    previous: Option<&PhSpline>,
+) -> Result<Reconstruction, Error> {
     let started = Instant::now();
     let m = measurements;
     let exact = options.estimator == Estimator::Exact;
@@ -320,7 +357,11 @@ pub fn reconstruct(
         positions: false,
         tangents: true,
     };
-    let tangent_source = if has_tangents {
+    // A warm start replaces the tangent-only stage.
+    let warm = previous.and_then(|p| warm_start(layout, p, unit_mm));
+    let tangent_source = if warm.is_some() {
+        None
+    } else if has_tangents {
         Some(m.clone())
     } else if has_positions {
         // The anchor is a known point of the curve, seen or not.
@@ -342,8 +383,9 @@ pub fn reconstruct(
     } else {
         None
     };
-    let smooth_start = match tangent_source {
-        Some(source) if has_positions => {
+    let smooth_start = match (warm, tangent_source) {
+        (Some(x), _) => x,
+        (None, Some(source)) if has_positions => {
             let guess = initial_guess(layout, &source, unit_mm, tangents_only);
             let stage = run_stage(
                 layout,
@@ -362,7 +404,7 @@ pub fn reconstruct(
                 initial_guess(layout, m, unit_mm, full)
             }
         }
-        _ => initial_guess(layout, m, unit_mm, full),
+        (None, _) => initial_guess(layout, m, unit_mm, full),
     };
     let spline_of = |x: &[f64]| {
         let (a, b) = layout.coefficients(x, unit_mm.sqrt());

@@ -372,3 +372,50 @@ fn one_marker_past_the_anchor_informs_the_noise_aware_estimate() {
     let exact = reconstruct(&m, &options(ModeChoice::Auto)).unwrap();
     assert!((exact.spline.knot_position_mm(3) - Vector3::new(525.0, 0.0, 0.0)).norm() < 1e-6);
 }
+
+#[test]
+fn a_warm_start_tracks_a_moving_arc_in_fewer_iterations_on_the_same_branch() {
+    use phshape::reconstruct_from;
+    let options = ReconstructOptions::default();
+    let mut previous: Option<PhSpline> = None;
+    let (mut cold_iterations, mut warm_iterations) = (0, 0);
+    for frame in 0..20 {
+        let radius = 300.0 + 10.0 * frame as f64;
+        let m = sampled(arc(radius, 1.0), 525.0, 3);
+        let cold = reconstruct(&m, &options).unwrap();
+        cold_iterations += cold.report.iterations;
+        let shape = match &previous {
+            Some(p) => reconstruct_from(&m, &options, p).unwrap(),
+            None => cold.clone(),
+        };
+        warm_iterations += shape.report.iterations;
+        assert_eq!(shape.report.status, Status::Converged);
+        // Same solution as the cold start, to within the solver's tolerance.
+        for (a, b) in shape
+            .spline
+            .sample_uniform(11)
+            .iter()
+            .zip(cold.spline.sample_uniform(11))
+        {
+            assert!(
+                (a.position_mm - b.position_mm).norm() < 1e-6,
+                "frame {frame}"
+            );
+        }
+        previous = Some(shape.spline);
+    }
+    assert!(
+        warm_iterations < cold_iterations,
+        "warm {warm_iterations} vs cold {cold_iterations}"
+    );
+    // An incompatible previous shape (another number of segments) is ignored.
+    let other = reconstruct(&sampled(arc(300.0, 1.0), 525.0, 2), &options).unwrap();
+    let m = sampled(arc(300.0, 1.0), 525.0, 3);
+    assert_eq!(
+        reconstruct_from(&m, &options, &other.spline)
+            .unwrap()
+            .report
+            .status,
+        Status::Converged
+    );
+}

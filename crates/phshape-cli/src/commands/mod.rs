@@ -4,3 +4,4 @@ pub mod demo;
 pub mod figure;
 pub mod reconstruct;
 pub mod study;
+pub mod track;

@@ -3,7 +3,8 @@
 use crate::pose::{interpolate, PoseFile};
 use crate::spec::KnotSpec;
 use phshape::{
-    reconstruct, shape_errors, Estimator, Measurements, ModeChoice, NoiseModel, ReconstructOptions,
+    reconstruct, reconstruct_from, shape_errors, Estimator, Measurements, ModeChoice, NoiseModel,
+    PhSpline, ReconstructOptions,
 };
 use serde::Serialize;
 
@@ -253,12 +254,27 @@ pub fn run_measurements(
     ground_truth: Option<crate::pose::GroundTruth>,
     settings: &Settings,
 ) -> anyhow::Result<PoseResult> {
+    solve_measurements(name, measurements, ground_truth, settings, None).map(|(result, _)| result)
+}
+
+/// [`run_measurements`], warm-started from `previous` when given, also returning the
+/// reconstructed backbone (for the next frame's warm start).
+pub fn solve_measurements(
+    name: Option<String>,
+    measurements: &Measurements,
+    ground_truth: Option<crate::pose::GroundTruth>,
+    settings: &Settings,
+    previous: Option<&PhSpline>,
+) -> anyhow::Result<(PoseResult, PhSpline)> {
     let options = ReconstructOptions {
         mode: settings.mode,
         estimator: settings.estimator()?,
         ..ReconstructOptions::default()
     };
-    let shape = reconstruct(measurements, &options)?;
+    let shape = match previous {
+        Some(previous) => reconstruct_from(measurements, &options, previous)?,
+        None => reconstruct(measurements, &options)?,
+    };
     let spline = &shape.spline;
     let n = spline.num_segments();
     let samples = spline.sample_uniform(settings.samples);
@@ -274,7 +290,7 @@ pub fn run_measurements(
         }
     });
     let report = &shape.report;
-    Ok(PoseResult {
+    let result = PoseResult {
         name,
         time: None,
         status: report.status.as_str(),
@@ -302,5 +318,6 @@ pub fn run_measurements(
             degrees_of_freedom: report.degrees_of_freedom,
         }),
         errors,
-    })
+    };
+    Ok((result, shape.spline))
 }
