@@ -79,6 +79,8 @@ pub struct Frame {
     pub time: f64,
     /// The measurements of this frame.
     pub measurements: Measurements,
+    /// The raw IMU orientations (sensor to earth) per knot, for calibration.
+    pub orientations: Vec<Option<nalgebra::UnitQuaternion<f64>>>,
 }
 
 /// Reads frames one by one, as they arrive.
@@ -205,6 +207,7 @@ impl<'a> FrameReader<'a> {
         let time = time.ok_or_else(|| anyhow::anyhow!("line {line}: the time cell is empty"))?;
         let mut m = Measurements::new(self.robot.segment_lengths.clone())?
             .with_base_position(Vector3::from(self.robot.base_position))?;
+        let mut orientations = vec![None; n];
         for knot in 0..n {
             let p = positions[knot];
             if p.iter().any(Option::is_some) {
@@ -228,12 +231,14 @@ impl<'a> FrameReader<'a> {
                     .tangent(knot, &rotation)
                     .expect("an IMU column needs an IMU");
                 m = m.with_tangent(knot, tangent)?;
+                orientations[knot] = Some(rotation);
             }
         }
         Ok(Frame {
             line,
             time,
             measurements: m,
+            orientations,
         })
     }
 }

@@ -98,6 +98,24 @@ enum StudyCommand {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Estimate the camera-from-earth rotation and each IMU's mounting axis from a calibration
+    /// capture, and write them into the robot file.
+    #[command(
+        after_help = "Examples:\n  phshape calibrate --robot examples/robot.toml examples/frames.csv -o calibrated.toml\n  phshape calibrate --robot robot.toml straight_poses.csv --straight 1,0,0\n\nThe capture is a sensor log (docs/robot-file.md) with IMU quaternions and either every marker (the true tangents come from a marker-only reconstruction) or, with --straight, the manipulator held straight along the given direction. Varied orientations make the fit well posed. Prints the RMS residual angle per IMU."
+    )]
+    Calibrate {
+        /// The robot description to calibrate.
+        #[arg(long, value_name = "ROBOT.toml")]
+        robot: PathBuf,
+        /// The calibration capture (CSV, or '-' for stdin).
+        capture: String,
+        /// Every frame is a straight pose along this direction (x,y,z in the measurement frame).
+        #[arg(long, value_name = "X,Y,Z")]
+        straight: Option<String>,
+        /// Write the calibrated robot file here (default: print it).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// Reconstruct frames as they arrive (stdin, a file or a FIFO), each warm-started from the
     /// previous one; one JSON line per frame, written at once.
     #[command(
@@ -373,6 +391,55 @@ fn count_lines(path: &str) -> u64 {
     })
 }
 
+fn run_calibrate(
+    robot_path: &std::path::Path,
+    capture: &str,
+    straight: Option<&str>,
+    output: Option<&std::path::Path>,
+) -> anyhow::Result<bool> {
+    use phshape_cli::InputError;
+    let robot = phshape_cli::robot::Robot::load(robot_path).map_err(InputError)?;
+    let straight = straight
+        .map(|s| -> anyhow::Result<nalgebra::Vector3<f64>> {
+            let v: Vec<f64> = s
+                .split(',')
+                .map(|c| c.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--straight {s}: expected three numbers x,y,z"))?;
+            let [x, y, z] = v[..] else {
+                anyhow::bail!("--straight {s}: expected three numbers x,y,z")
+            };
+            let d = nalgebra::Vector3::new(x, y, z);
+            anyhow::ensure!(
+                d.norm() > 0.0 && d.iter().all(|c| c.is_finite()),
+                "--straight {s}: not a direction"
+            );
+            Ok(d)
+        })
+        .transpose()
+        .map_err(InputError)?;
+    let reader: Box<dyn std::io::Read> = if capture == "-" {
+        Box::new(std::io::stdin())
+    } else {
+        Box::new(
+            std::fs::File::open(capture)
+                .map_err(|e| InputError(anyhow::anyhow!("cannot read {capture}: {e}")))?,
+        )
+    };
+    let run = phshape_cli::commands::calibrate::calibrate(&robot, reader, straight)?;
+    eprint!("{}", run.report);
+    let text = format!(
+        "# Calibrated by phshape calibrate from {capture}\n{}",
+        toml::to_string_pretty(&run.robot)?
+    );
+    match output {
+        Some(path) => std::fs::write(path, text)
+            .with_context(|| format!("cannot write {}", path.display()))?,
+        None => print!("{text}"),
+    }
+    Ok(true)
+}
+
 fn run_track(
     input: &str,
     robot_path: Option<&std::path::Path>,
@@ -462,6 +529,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
         Command::Study { study } => run_study(study),
+        Command::Calibrate {
+            robot,
+            capture,
+            straight,
+            output,
+        } => run_calibrate(&robot, &capture, straight.as_deref(), output.as_deref()),
         Command::Track {
             input,
             robot,
@@ -521,6 +594,15 @@ fn main() -> ExitCode {
     match outcome {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(2),
+        // A closed pipe (`phshape ... | head`) is the reader's choice, not a failure.
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("phshape: {e:#}");
             if e.downcast_ref::<phshape_cli::InputError>().is_some() {

@@ -3,10 +3,10 @@
 
 use anyhow::{bail, Context};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The order of a device's quaternion components.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum QuaternionOrder {
     /// Scalar first: `w, x, y, z`.
@@ -27,7 +27,7 @@ impl QuaternionOrder {
 }
 
 /// An IMU mounted at a knot.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Imu {
     /// The sensor-frame axis along the backbone (normalized on load).
@@ -38,7 +38,7 @@ pub struct Imu {
 }
 
 /// The sensors at one knot.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Knot {
     /// Whether a camera marker sits on this knot.
@@ -50,7 +50,7 @@ pub struct Knot {
 }
 
 /// Sensor noise, one standard deviation.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Noise {
     /// Marker position noise per coordinate, mm.
@@ -60,7 +60,7 @@ pub struct Noise {
 }
 
 /// A robot description.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Robot {
     /// Name.

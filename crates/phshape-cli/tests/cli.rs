@@ -765,3 +765,55 @@ fn tracking_answers_each_frame_before_the_next_arrives() {
     drop(stdin);
     assert!(child.wait().unwrap().success());
 }
+
+#[test]
+fn calibration_from_markers_recovers_the_imu_frames() {
+    // examples/frames.csv holds exact PyElastica material frames: the true camera frame is the
+    // identity and every mounting axis is +z. Start from a wrong guess.
+    let dir = std::env::temp_dir().join(format!("phshape-calibrate-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let guess = std::fs::read_to_string(repo("examples/robot.toml"))
+        .unwrap()
+        .replace(
+            "camera_from_earth_wxyz = [1.0, 0.0, 0.0, 0.0]",
+            "camera_from_earth_wxyz = [0.9961947, 0.0, 0.0871557, 0.0]",
+        )
+        .replace("axis = [0.0, 0.0, 1.0]", "axis = [0.1, 0.0, 1.0]");
+    let robot = dir.join("guess.toml");
+    std::fs::write(&robot, guess).unwrap();
+    let calibrated = dir.join("calibrated.toml");
+    let out = phshape(&[
+        "calibrate",
+        "--robot",
+        robot.to_str().unwrap(),
+        &repo("examples/frames.csv"),
+        "-o",
+        calibrated.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("RMS residual deg"));
+    let robot = phshape_cli::robot::Robot::load(&calibrated).unwrap();
+    let rotation_deg = robot.camera_from_earth().angle().to_degrees();
+    assert!(rotation_deg < 0.2, "camera frame off by {rotation_deg} deg");
+    for knot in &robot.knots {
+        let axis = nalgebra::Vector3::from(knot.imu.as_ref().unwrap().axis);
+        let error = axis.angle(&nalgebra::Vector3::z()).to_degrees();
+        // The true tangents come from marker-only reconstructions (0.2-0.5 deg off at knots).
+        assert!(error < 0.5, "axis {axis:?} off by {error} deg");
+    }
+    // The calibrated file reconstructs the log.
+    let run = phshape(&[
+        "reconstruct",
+        "--robot",
+        calibrated.to_str().unwrap(),
+        &repo("examples/frames.csv"),
+        "--samples",
+        "3",
+    ]);
+    assert!(run.status.success());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -53,6 +53,7 @@ mod problem;
 pub mod quadratic;
 pub mod quadrature;
 mod reconstruct;
+pub mod sensors;
 pub mod solver;
 pub mod spline;
 pub mod study;

@@ -59,6 +59,63 @@ impl std::fmt::Display for ConstraintKind {
     }
 }
 
+/// The data-independent forms of a layout, built once per thread and reused: the segment
+/// lengths, displacements and energy terms (assembly dominated the cost of small solves).
+struct Templates {
+    lengths: Vec<LocalQuadratic>,
+    displacements: Vec<[LocalQuadratic; 3]>,
+    energy: Vec<LocalQuadratic>,
+}
+
+impl Templates {
+    fn build(layout: Layout) -> Self {
+        let segments = 1..=layout.num_segments;
+        Self {
+            lengths: segments
+                .clone()
+                .map(|i| segment_length(layout, i))
+                .collect(),
+            displacements: segments
+                .clone()
+                .map(|i| displacement_between_knots(layout, i - 1, i))
+                .collect(),
+            energy: segments.map(|i| bending_energy(layout, i)).collect(),
+        }
+    }
+
+    /// The templates of `layout` (cached per thread).
+    fn of(layout: Layout) -> std::rc::Rc<Templates> {
+        thread_local! {
+            static CACHE: std::cell::RefCell<Vec<(Layout, std::rc::Rc<Templates>)>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
+        CACHE.with(|cache| {
+            let mut cache = cache.borrow_mut();
+            if let Some((_, t)) = cache.iter().find(|(l, _)| *l == layout) {
+                return std::rc::Rc::clone(t);
+            }
+            let templates = std::rc::Rc::new(Templates::build(layout));
+            if cache.len() >= 16 {
+                cache.remove(0);
+            }
+            cache.push((layout, std::rc::Rc::clone(&templates)));
+            templates
+        })
+    }
+
+    /// `p_to - p_from` as three forms: the sum of the segment templates in between.
+    fn displacement(&self, layout: Layout, from: usize, to: usize) -> [LocalQuadratic; 3] {
+        let block = layout.mode.block_size();
+        let window = |_| LocalQuadratic::zeros(from * block, (to - from + 2) * block);
+        let mut forms: [LocalQuadratic; 3] = std::array::from_fn(window);
+        for segment in from..to {
+            for (form, part) in forms.iter_mut().zip(&self.displacements[segment]) {
+                form.add_scaled(1.0, part);
+            }
+        }
+        forms
+    }
+}
+
 /// Which measurements become constraints.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Selection {
@@ -139,11 +196,13 @@ impl ReconstructionProblem {
         selection: Selection,
     ) -> Self {
         let n = layout.num_segments;
-        let energy = (1..=n).map(|i| bending_energy(layout, i)).collect();
+        let templates = Templates::of(layout);
+        let energy = templates.energy.clone();
+        debug_assert_eq!(energy.len(), n);
         let mut constraints = Vec::new();
         let mut kinds = Vec::new();
         for (segment, &l) in measurements.segment_lengths_mm().iter().enumerate() {
-            let mut form = segment_length(layout, segment + 1);
+            let mut form = templates.lengths[segment].clone();
             form.add_constant(-l / unit_mm);
             constraints.push(form);
             kinds.push(ConstraintKind::Length { segment });
@@ -159,7 +218,7 @@ impl ReconstructionProblem {
                 let chord = (measurements.position_mm(to).expect("seen")
                     - measurements.position_mm(from).expect("seen"))
                     / unit_mm;
-                let forms = displacement_between_knots(layout, from, to);
+                let forms = templates.displacement(layout, from, to);
                 for (axis, mut form) in forms.into_iter().enumerate().take(axes) {
                     form.add_constant(-chord[axis]);
                     constraints.push(form);
@@ -231,9 +290,10 @@ impl ReconstructionProblem {
         if selection.positions {
             let position_weight = (unit_mm / noise.sigma_position_mm).powi(2);
             let anchor = measurements.base_position_mm();
+            let templates = Templates::of(layout);
             for k in measurements.seen_knots().filter(|&k| k > 0) {
                 let target = (measurements.position_mm(k).expect("seen") - anchor) / unit_mm;
-                let forms = displacement_between_knots(layout, 0, k);
+                let forms = templates.displacement(layout, 0, k);
                 for (axis, mut form) in forms.into_iter().enumerate().take(axes) {
                     form.add_constant(-target[axis]);
                     problem.residuals.push(Residual {

@@ -1,5 +1,6 @@
 //! One module per `phshape` subcommand.
 
+pub mod calibrate;
 pub mod demo;
 pub mod figure;
 pub mod reconstruct;

@@ -1,0 +1,3 @@
+//! Sensor models: IMU frame calibration.
+
+pub mod calibration;
