@@ -36,6 +36,45 @@ enum ModeArg {
     Spatial,
 }
 
+/// The options every reconstructing command shares.
+#[derive(clap::Args)]
+struct EstimateArgs {
+    /// Output points uniform in arc length from 0 to the total length.
+    #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    samples: u64,
+    /// Hard equality constraints for every used measurement (the paper's formulation, corrected). Without it: the noise-aware estimate (lengths hard, measurements weighted by their noise).
+    #[arg(long)]
+    exact: bool,
+    /// Marker position noise, one standard deviation per coordinate, mm (noise-aware estimate; default 1, or the robot file's).
+    #[arg(long, value_name = "MM")]
+    sigma_position_mm: Option<f64>,
+    /// IMU tangent noise, one standard deviation, degrees (noise-aware estimate; default 2.5, or the robot file's).
+    #[arg(long, value_name = "DEG")]
+    sigma_tangent_deg: Option<f64>,
+}
+
+impl EstimateArgs {
+    /// Settings for these options and knot selections.
+    fn settings(&self, positions: KnotSpec, tangents: KnotSpec) -> Settings {
+        Settings {
+            samples: self.samples as usize,
+            exact: self.exact,
+            sigma_position_mm: self.sigma_position_mm,
+            sigma_tangent_deg: self.sigma_tangent_deg,
+            ..Settings::select(positions, tangents)
+        }
+    }
+}
+
+/// The robot file's sigmas where the command line gave none.
+fn with_robot_noise(mut settings: Settings, robot: &phshape_cli::robot::Robot) -> Settings {
+    if let Some(noise) = &robot.noise {
+        settings.sigma_position_mm = settings.sigma_position_mm.or(noise.position_sigma_mm);
+        settings.sigma_tangent_deg = settings.sigma_tangent_deg.or(noise.tangent_sigma_deg);
+    }
+    settings
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum NoiseArg {
     Uniform,
@@ -128,18 +167,8 @@ enum Command {
         /// A robot description (TOML): the input is then CSV rows of a sensor log.
         #[arg(long, value_name = "ROBOT.toml")]
         robot: Option<PathBuf>,
-        /// Output points uniform in arc length per frame.
-        #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
-        samples: u64,
-        /// Hard equality constraints instead of the noise-aware estimate.
-        #[arg(long)]
-        exact: bool,
-        /// Marker noise, mm (noise-aware estimate).
-        #[arg(long, value_name = "MM")]
-        sigma_position_mm: Option<f64>,
-        /// IMU noise, degrees (noise-aware estimate).
-        #[arg(long, value_name = "DEG")]
-        sigma_tangent_deg: Option<f64>,
+        #[command(flatten)]
+        estimate: EstimateArgs,
     },
     /// Reconstruct built-in PyElastica poses from vision, IMUs and both: an error table and a
     /// figure, with no files needed.
@@ -167,18 +196,8 @@ enum Command {
         /// Knots whose measured tangents are used: all | none | a 1-based list.
         #[arg(long, default_value = "all")]
         tangents: KnotSpec,
-        /// Output points uniform in arc length from 0 to the total length.
-        #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
-        samples: u64,
-        /// Hard equality constraints for every used measurement (the paper's formulation, corrected). Without it: the noise-aware estimate (lengths hard, measurements weighted by their noise).
-        #[arg(long)]
-        exact: bool,
-        /// Marker position noise, one standard deviation per coordinate, mm (noise-aware estimate; default 1).
-        #[arg(long, value_name = "MM")]
-        sigma_position_mm: Option<f64>,
-        /// IMU tangent noise, one standard deviation, degrees (noise-aware estimate; default 2.5).
-        #[arg(long, value_name = "DEG")]
-        sigma_tangent_deg: Option<f64>,
+        #[command(flatten)]
+        estimate: EstimateArgs,
         /// Output format: json (one object per pose: status, knots, samples, report, errors against ground truth), or csv (columns arc_length,x,y,z of the samples; a leading frame column for streams).
         #[arg(long, value_enum, default_value = "json")]
         format: Format,
@@ -312,7 +331,7 @@ fn reconstruct(
 fn reconstruct_frames(
     robot_path: &std::path::Path,
     input: &str,
-    mut settings: Settings,
+    settings: Settings,
     output: Option<&PathBuf>,
     format: Format,
 ) -> anyhow::Result<bool> {
@@ -320,10 +339,7 @@ fn reconstruct_frames(
     use phshape_cli::robot::Robot;
     use phshape_cli::InputError;
     let robot = Robot::load(robot_path).map_err(InputError)?;
-    if let Some(noise) = &robot.noise {
-        settings.sigma_position_mm = settings.sigma_position_mm.or(noise.position_sigma_mm);
-        settings.sigma_tangent_deg = settings.sigma_tangent_deg.or(noise.tangent_sigma_deg);
-    }
+    let settings = with_robot_noise(settings, &robot);
     let (reader, size): (Box<dyn std::io::Read>, Option<u64>) = if input == "-" {
         (Box::new(std::io::stdin().lock()), None)
     } else {
@@ -451,9 +467,8 @@ fn run_track(
         .map(phshape_cli::robot::Robot::load)
         .transpose()
         .map_err(phshape_cli::InputError)?;
-    if let Some(noise) = robot.as_ref().and_then(|r| r.noise.as_ref()) {
-        settings.sigma_position_mm = settings.sigma_position_mm.or(noise.position_sigma_mm);
-        settings.sigma_tangent_deg = settings.sigma_tangent_deg.or(noise.tangent_sigma_deg);
+    if let Some(robot) = &robot {
+        settings = with_robot_noise(settings, robot);
     }
     settings.estimator().map_err(phshape_cli::InputError)?;
     let stats = Arc::new(Mutex::new(TrackStats::default()));
@@ -538,28 +553,17 @@ fn main() -> ExitCode {
         Command::Track {
             input,
             robot,
-            samples,
-            exact,
-            sigma_position_mm,
-            sigma_tangent_deg,
-        } => {
-            let settings = Settings {
-                samples: samples as usize,
-                exact,
-                sigma_position_mm,
-                sigma_tangent_deg,
-                ..Settings::select(KnotSpec::All, KnotSpec::All)
-            };
-            run_track(&input, robot.as_deref(), settings)
-        }
+            estimate,
+        } => run_track(
+            &input,
+            robot.as_deref(),
+            estimate.settings(KnotSpec::All, KnotSpec::All),
+        ),
         Command::Reconstruct {
             input,
             positions,
             tangents,
-            samples,
-            exact,
-            sigma_position_mm,
-            sigma_tangent_deg,
+            estimate,
             format,
             mode,
             output,
@@ -567,17 +571,12 @@ fn main() -> ExitCode {
             robot,
         } => {
             let settings = Settings {
-                positions,
-                tangents,
-                samples: samples as usize,
-                exact,
-                sigma_position_mm,
-                sigma_tangent_deg,
                 mode: match mode {
                     ModeArg::Auto => ModeChoice::Auto,
                     ModeArg::Planar => ModeChoice::Planar,
                     ModeArg::Spatial => ModeChoice::Spatial,
                 },
+                ..estimate.settings(positions, tangents)
             };
             match robot {
                 Some(robot) => {
