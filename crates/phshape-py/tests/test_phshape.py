@@ -105,3 +105,10 @@ def test_a_tracker_follows_a_moving_arm():
         if previous is not None:
             assert np.abs(result.points - previous).max() < 15.0
         previous = result.points
+
+
+def test_the_docstring_example_runs():
+    import doctest
+
+    failures, tried = doctest.testmod(phshape)
+    assert tried > 0 and failures == 0
