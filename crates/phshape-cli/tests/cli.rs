@@ -254,22 +254,13 @@ fn the_default_estimate_is_noise_aware_and_takes_sigmas() {
 fn studies_write_tables_and_figures() {
     let out = std::env::temp_dir().join(format!("phshape-study-test-{}", std::process::id()));
     let pose = data("planar_c_pos_stations.json");
-    let run = phshape(&[
-        "study",
-        "robustness",
-        &pose,
-        "--samples",
-        "6",
-        "--seed",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = robustness_run(&pose, &out);
     assert!(
         run.status.success(),
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
+    let run_stdout = run.stdout.clone();
     let report = String::from_utf8_lossy(&run.stdout);
     assert!(
         report.contains("Position robustness (Table I)")
@@ -311,22 +302,12 @@ fn studies_write_tables_and_figures() {
     assert!(csv.contains(",P23,converged,"));
     assert!(out.join("planar_c_pos_stations_occlusion.svg").exists());
     // The same seed gives the same table.
-    let again = phshape(&[
-        "study",
-        "robustness",
-        &pose,
-        "--samples",
-        "6",
-        "--seed",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(again.stdout, run_stdout_of(&pose, &out));
+    assert_eq!(robustness_run(&pose, &out).stdout, run_stdout);
     std::fs::remove_dir_all(&out).ok();
 }
 
-fn run_stdout_of(pose: &str, out: &std::path::Path) -> Vec<u8> {
+fn robustness_run(pose: &str, out: &std::path::Path) -> Output {
+    let out = out.to_str().unwrap();
     phshape(&[
         "study",
         "robustness",
@@ -336,9 +317,8 @@ fn run_stdout_of(pose: &str, out: &std::path::Path) -> Vec<u8> {
         "--seed",
         "3",
         "--out",
-        out.to_str().unwrap(),
+        out,
     ])
-    .stdout
 }
 
 #[test]
