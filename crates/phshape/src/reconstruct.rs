@@ -440,7 +440,15 @@ fn reconstruct_with_start(
     // A converged solution (of the first solve or of a restart) was rejected as a loop.
     let mut rejected_branch =
         stage.report.termination == Termination::Converged && !first_plausible;
-    if !first_plausible && !over_determined {
+    // Restarts look for another solution branch: for exact constraints whenever the first
+    // solve found no plausible solution; for the noise-aware estimate (always feasible) only
+    // when it converged to a loop, since a slow solve is not a branch problem.
+    let restart = if exact {
+        !first_plausible
+    } else {
+        rejected_branch
+    };
+    if restart && !over_determined {
         // The smooth start did not lead to a plausible solution: try the other branches and
         // keep the plausible solution of least elastic energy.
         let restart_options = SolverOptions {
