@@ -41,9 +41,10 @@ fn the_noise_aware_estimate_never_fails_on_synthetic_backbones() {
                 );
                 let rms_pct =
                     100.0 * shape_errors(&r.spline, &truth, tip).unwrap().rms_mm / backbone.total();
-                // Measured over the 56 shapes of 3+ segments of the sweep: vision at most 0.8 %
-                // clean and 1.7 % noisy, fusion 0.3 % and 0.8 %, random occlusion 0.9 % and
-                // 4.4 %, IMU only (no position information) 1.8 % and 3.9 %.
+                // Measured over the 56 shapes of 3+ segments of the sweep
+                // (`cargo run --release -p phshape --example synthetic_sweep`): vision at most
+                // 0.7 % clean and 1.6 % noisy, fusion 0.3 % and 0.7 %, random occlusion 0.9 %
+                // and 3.6 %, IMU only (no position information) 1.9 % and 3.1 %.
                 let bound = match label {
                     "vision" | "fusion" => 3.0,
                     _ => 6.0,
