@@ -11,7 +11,7 @@
 mod synthetic;
 
 use phshape::{reconstruct, shape_errors, Estimator, ReconstructOptions, Status};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use synthetic::Backbone;
 
 fn main() {
@@ -23,38 +23,28 @@ fn main() {
         let backbone = Backbone::random(n, shape % 2 == 0, &mut rng);
         let truth = backbone.truth();
         let tip = backbone.at(backbone.total()).1;
-        for (label, markers, imus) in [
-            ("vision", true, false),
-            ("IMU", false, true),
-            ("fusion", true, true),
-            ("occluded", true, true),
-        ] {
-            for noisy in [false, true] {
-                let occluded: Vec<bool> = (0..=n)
-                    .map(|k| label == "occluded" && k > 0 && rng.gen_bool(0.5))
-                    .collect();
-                let m = backbone.measure(|k| markers && !occluded[k], imus, noisy, &mut rng);
-                for (estimator_name, estimator) in [
-                    ("noise_aware", Estimator::default()),
-                    ("exact", Estimator::Exact),
-                ] {
-                    let key = format!(
-                        "{label} {} {estimator_name} {}",
-                        if noisy { "noisy" } else { "clean" },
-                        if n < 3 { "N<3" } else { "N>=3" }
-                    );
-                    let entry = totals.entry(key).or_default();
-                    entry.0 += 1;
-                    let options = ReconstructOptions {
-                        estimator,
-                        ..ReconstructOptions::default()
-                    };
-                    if let Ok(r) = reconstruct(&m, &options) {
-                        if r.report.status == Status::Converged {
-                            entry.1 += 1;
-                            let e = shape_errors(&r.spline, &truth, tip).unwrap();
-                            entry.2.push(100.0 * e.rms_mm / backbone.total());
-                        }
+        for case in backbone.cases(&mut rng) {
+            let (label, noisy, m) = (case.label, case.noisy, case.measurements);
+            for (estimator_name, estimator) in [
+                ("noise_aware", Estimator::default()),
+                ("exact", Estimator::Exact),
+            ] {
+                let key = format!(
+                    "{label} {} {estimator_name} {}",
+                    if noisy { "noisy" } else { "clean" },
+                    if n < 3 { "N<3" } else { "N>=3" }
+                );
+                let entry = totals.entry(key).or_default();
+                entry.0 += 1;
+                let options = ReconstructOptions {
+                    estimator,
+                    ..ReconstructOptions::default()
+                };
+                if let Ok(r) = reconstruct(&m, &options) {
+                    if r.report.status == Status::Converged {
+                        entry.1 += 1;
+                        let e = shape_errors(&r.spline, &truth, tip).unwrap();
+                        entry.2.push(100.0 * e.rms_mm / backbone.total());
                     }
                 }
             }

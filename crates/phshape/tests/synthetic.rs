@@ -5,7 +5,7 @@
 mod support;
 
 use phshape::{reconstruct, shape_errors, ReconstructOptions, Status};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use support::synthetic::Backbone;
 
 #[test]
@@ -16,44 +16,34 @@ fn the_noise_aware_estimate_never_fails_on_synthetic_backbones() {
         let backbone = Backbone::random(n, shape % 2 == 0, &mut rng);
         let truth = backbone.truth();
         let tip = backbone.at(backbone.total()).1;
-        for (label, markers, imus) in [
-            ("vision", true, false),
-            ("IMU", false, true),
-            ("fusion", true, true),
-            ("occluded", true, true),
-        ] {
-            for noisy in [false, true] {
-                let occluded: Vec<bool> = (0..=n)
-                    .map(|k| label == "occluded" && k > 0 && rng.gen_bool(0.5))
-                    .collect();
-                let m = backbone.measure(|k| markers && !occluded[k], imus, noisy, &mut rng);
-                let r = reconstruct(&m, &ReconstructOptions::default()).unwrap();
-                assert_eq!(
-                    r.report.status,
-                    Status::Converged,
-                    "shape {shape} N={n} {label} noisy={noisy}: {}",
-                    r.report
-                );
-                assert!(
-                    r.report.max_constraint_residual_mm < 1e-8,
-                    "lengths are hard: {}",
-                    r.report
-                );
-                let rms_pct =
-                    100.0 * shape_errors(&r.spline, &truth, tip).unwrap().rms_mm / backbone.total();
-                // Measured over the 56 shapes of 3+ segments of the sweep
-                // (`cargo run --release -p phshape --example synthetic_sweep`): vision at most
-                // 0.7 % clean and 1.6 % noisy, fusion 0.3 % and 0.7 %, random occlusion 0.9 %
-                // and 3.6 %, IMU only (no position information) 1.9 % and 3.1 %.
-                let bound = match label {
-                    "vision" | "fusion" => 3.0,
-                    _ => 6.0,
-                };
-                assert!(
-                    rms_pct < bound,
-                    "shape {shape} N={n} {label} noisy={noisy}: RMS {rms_pct:.2} %"
-                );
-            }
+        for case in backbone.cases(&mut rng) {
+            let (label, noisy, m) = (case.label, case.noisy, case.measurements);
+            let r = reconstruct(&m, &ReconstructOptions::default()).unwrap();
+            assert_eq!(
+                r.report.status,
+                Status::Converged,
+                "shape {shape} N={n} {label} noisy={noisy}: {}",
+                r.report
+            );
+            assert!(
+                r.report.max_constraint_residual_mm < 1e-8,
+                "lengths are hard: {}",
+                r.report
+            );
+            let rms_pct =
+                100.0 * shape_errors(&r.spline, &truth, tip).unwrap().rms_mm / backbone.total();
+            // Measured over the 56 shapes of 3+ segments of the sweep
+            // (`cargo run --release -p phshape --example synthetic_sweep`): vision at most
+            // 0.7 % clean and 1.6 % noisy, fusion 0.3 % and 0.7 %, random occlusion 0.9 %
+            // and 3.6 %, IMU only (no position information) 1.9 % and 3.1 %.
+            let bound = match label {
+                "vision" | "fusion" => 3.0,
+                _ => 6.0,
+            };
+            assert!(
+                rms_pct < bound,
+                "shape {shape} N={n} {label} noisy={noisy}: RMS {rms_pct:.2} %"
+            );
         }
     }
 }

@@ -157,4 +157,41 @@ impl Backbone {
         }
         m
     }
+
+    /// The eight sensor mixes of the robustness tests, in a fixed order (so a seeded `rng`
+    /// gives the same cases everywhere): vision only, IMUs only, fusion, and fusion with each
+    /// marker past the base occluded with probability 1/2, each exact and noisy.
+    pub fn cases(&self, rng: &mut impl Rng) -> Vec<Case> {
+        let n = self.lengths.len();
+        let mut cases = Vec::with_capacity(8);
+        for (label, markers, imus) in [
+            ("vision", true, false),
+            ("IMU", false, true),
+            ("fusion", true, true),
+            ("occluded", true, true),
+        ] {
+            for noisy in [false, true] {
+                let occluded: Vec<bool> = (0..=n)
+                    .map(|k| label == "occluded" && k > 0 && rng.gen_bool(0.5))
+                    .collect();
+                let measurements = self.measure(|k| markers && !occluded[k], imus, noisy, rng);
+                cases.push(Case {
+                    label,
+                    noisy,
+                    measurements,
+                });
+            }
+        }
+        cases
+    }
+}
+
+/// One sensor mix of [`Backbone::cases`].
+pub struct Case {
+    /// `"vision"`, `"IMU"`, `"fusion"` or `"occluded"`.
+    pub label: &'static str,
+    /// Whether noise was added.
+    pub noisy: bool,
+    /// The measurements.
+    pub measurements: Measurements,
 }
