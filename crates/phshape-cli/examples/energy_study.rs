@@ -83,6 +83,7 @@ fn main() -> anyhow::Result<()> {
             sigma_tangent_deg: 5.0 / 3f64.sqrt(),
             energy,
             energy_weight: weight,
+            ..NoiseModel::default()
         };
         for (p, t, noise) in [
             ("all", "none", SensorNoise::uniform(3.0, 0.0)),

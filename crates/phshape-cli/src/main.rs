@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use phshape::ModeChoice;
 use phshape_cli::commands::figure::reconstruction_figure;
-use phshape_cli::commands::reconstruct::{run_pose, PoseResult, Settings};
+use phshape_cli::commands::reconstruct::{run_pose, LengthNoise, PoseResult, Settings};
 use phshape_cli::plot::{render_svg, write_figure};
 use phshape_cli::pose::PoseFile;
 use phshape_cli::spec::KnotSpec;
@@ -51,6 +51,18 @@ struct EstimateArgs {
     /// IMU tangent noise, one standard deviation, degrees (noise-aware estimate; default 2.5, or the robot file's).
     #[arg(long, value_name = "DEG")]
     sigma_tangent_deg: Option<f64>,
+    /// Extensible segments: estimate each segment length around its nominal value, with this noise (one standard deviation, mm) instead of holding it exact. The report gives the estimated lengths.
+    #[arg(long, value_name = "MM")]
+    sigma_length_mm: Option<f64>,
+    /// Extensible segments with a length noise of 1 % of each nominal length (see --sigma-length-mm).
+    #[arg(long, conflicts_with = "sigma_length_mm")]
+    extensible: bool,
+    /// Take faulty sensors out of the estimate: a sensor whose residual test fails (chi-square against the other sensors, per-sensor false-alarm probability --outlier-significance) is left out and the rest solved again. Without it, faulty sensors are only flagged in the report.
+    #[arg(long)]
+    reject_outliers: bool,
+    /// Per-sensor false-alarm probability of the outlier test.
+    #[arg(long, value_name = "P", default_value_t = phshape::outliers::DEFAULT_SIGNIFICANCE)]
+    outlier_significance: f64,
 }
 
 impl EstimateArgs {
@@ -61,6 +73,13 @@ impl EstimateArgs {
             exact: self.exact,
             sigma_position_mm: self.sigma_position_mm,
             sigma_tangent_deg: self.sigma_tangent_deg,
+            length_noise: match (self.sigma_length_mm, self.extensible) {
+                (Some(mm), _) => Some(LengthNoise::Millimetres(mm)),
+                (None, true) => Some(LengthNoise::Relative(0.01)),
+                (None, false) => None,
+            },
+            reject_outliers: self.reject_outliers,
+            outlier_significance: self.outlier_significance,
             ..Settings::select(positions, tangents)
         }
     }
@@ -71,6 +90,10 @@ fn with_robot_noise(mut settings: Settings, robot: &phshape_cli::robot::Robot) -
     if let Some(noise) = &robot.noise {
         settings.sigma_position_mm = settings.sigma_position_mm.or(noise.position_sigma_mm);
         settings.sigma_tangent_deg = settings.sigma_tangent_deg.or(noise.tangent_sigma_deg);
+        if settings.length_noise.is_none() {
+            settings.length_noise = noise.length_sigma_mm.map(LengthNoise::Millimetres);
+        }
+        settings.reject_outliers |= noise.reject_outliers.unwrap_or(false);
     }
     settings
 }
@@ -470,7 +493,7 @@ fn run_track(
     if let Some(robot) = &robot {
         settings = with_robot_noise(settings, robot);
     }
-    settings.estimator().map_err(phshape_cli::InputError)?;
+    settings.validate().map_err(phshape_cli::InputError)?;
     let stats = Arc::new(Mutex::new(TrackStats::default()));
     {
         let stats = Arc::clone(&stats);

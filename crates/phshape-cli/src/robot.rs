@@ -57,6 +57,11 @@ pub struct Noise {
     pub position_sigma_mm: Option<f64>,
     /// IMU tangent noise, degrees.
     pub tangent_sigma_deg: Option<f64>,
+    /// Segment length noise, mm: extensible segments, each length estimated around its
+    /// nominal value (absent: inextensible).
+    pub length_sigma_mm: Option<f64>,
+    /// Take sensors that fail the outlier test out of the estimate.
+    pub reject_outliers: Option<bool>,
 }
 
 /// A robot description.
@@ -156,6 +161,7 @@ impl Robot {
             for (key, value) in [
                 ("noise.position_sigma_mm", noise.position_sigma_mm),
                 ("noise.tangent_sigma_deg", noise.tangent_sigma_deg),
+                ("noise.length_sigma_mm", noise.length_sigma_mm),
             ] {
                 if let Some(v) = value {
                     if !(v.is_finite() && v > 0.0) {

@@ -48,6 +48,7 @@ mod init;
 pub mod layout;
 mod measurements;
 pub mod metrics;
+pub mod outliers;
 pub mod ph;
 mod problem;
 pub mod quadratic;
@@ -57,18 +58,21 @@ pub mod sensors;
 pub mod solver;
 pub mod spline;
 pub mod study;
+pub mod uncertainty;
 
 pub use error::Error;
 pub use layout::Mode;
 pub use measurements::Measurements;
 pub use metrics::{deviation, shape_errors, ShapeErrors};
+pub use outliers::{OutlierPolicy, SensorCheck};
 pub use ph::PhQuintic;
-pub use problem::{ConstraintKind, Energy, NoiseModel};
+pub use problem::{ConstraintKind, Energy, NoiseModel, Sensor};
 pub use reconstruct::{
     reconstruct, reconstruct_from, Estimator, ModeChoice, ReconstructOptions, Reconstruction,
     Report, Status,
 };
 pub use spline::{BackbonePoint, PhSpline};
+pub use uncertainty::Posterior;
 
 /// The README's examples, compiled and run as doctests.
 #[doc = include_str!("../../../README.md")]

@@ -135,6 +135,56 @@ pub enum Energy {
     Curve,
 }
 
+/// One sensor (or nominal segment length) of the noise-aware estimate: what a residual
+/// stands for, what the outlier test judges and what can be rejected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Sensor {
+    /// The camera marker at a 0-based knot.
+    Marker {
+        /// 0-based knot index.
+        knot: usize,
+    },
+    /// The IMU (tangent) at a 0-based knot.
+    Imu {
+        /// 0-based knot index.
+        knot: usize,
+    },
+    /// The nominal length of a 0-based segment, when segments are extensible.
+    Length {
+        /// 0-based segment index.
+        segment: usize,
+    },
+}
+
+impl Sensor {
+    /// `"marker"`, `"imu"` or `"length"`.
+    pub const fn kind(&self) -> &'static str {
+        match self {
+            Sensor::Marker { .. } => "marker",
+            Sensor::Imu { .. } => "imu",
+            Sensor::Length { .. } => "length",
+        }
+    }
+
+    /// The 0-based knot (markers and IMUs) or segment (lengths).
+    pub const fn index(&self) -> usize {
+        match *self {
+            Sensor::Marker { knot } | Sensor::Imu { knot } => knot,
+            Sensor::Length { segment } => segment,
+        }
+    }
+}
+
+impl std::fmt::Display for Sensor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Sensor::Marker { knot } => write!(f, "marker at knot {}", knot + 1),
+            Sensor::Imu { knot } => write!(f, "IMU at knot {}", knot + 1),
+            Sensor::Length { segment } => write!(f, "length of segment {}", segment + 1),
+        }
+    }
+}
+
 /// Measurement noise of the noise-aware (MAP) estimate, one standard deviation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NoiseModel {
@@ -147,6 +197,10 @@ pub struct NoiseModel {
     pub energy_weight: f64,
     /// Which bending energy.
     pub energy: Energy,
+    /// Segment length noise, mm: `None` keeps every length hard (an inextensible backbone);
+    /// `Some(sigma)` makes each length an estimate around its nominal value (extensible
+    /// segments), the nominal length a residual like any sensor.
+    pub sigma_length_mm: Option<f64>,
 }
 
 impl Default for NoiseModel {
@@ -164,19 +218,26 @@ impl Default for NoiseModel {
             sigma_tangent_deg: 2.5,
             energy_weight: 1.0,
             energy: Energy::Coefficients,
+            sigma_length_mm: None,
         }
     }
 }
 
-/// A squared residual term `weight * q(x)^2 / 2` of the noise-aware objective.
+/// A squared residual term `weight * q(x)^2 / 2` of the noise-aware objective: a sensor's
+/// whitened residual, or (without a sensor) a term of the prior.
+#[derive(Clone)]
 struct Residual {
     form: LocalQuadratic,
     weight: f64,
+    sensor: Option<Sensor>,
+    /// False once the sensor is rejected as an outlier: the term leaves the objective.
+    active: bool,
 }
 
 /// The reconstruction problem: the exact-constraint problem of method section 2 (corrected
 /// as in section 3), or the noise-aware one of section 3.3 with the lengths hard and the
 /// measurements as whitened residuals.
+#[derive(Clone)]
 pub(crate) struct ReconstructionProblem {
     layout: Layout,
     energy: Vec<LocalQuadratic>,
@@ -267,6 +328,19 @@ impl ReconstructionProblem {
                 tangents: false,
             },
         );
+        if let Some(sigma_length_mm) = noise.sigma_length_mm {
+            // Extensible segments: each nominal length is a measurement, not a constraint.
+            let weight = (unit_mm / sigma_length_mm).powi(2);
+            problem.kinds.clear();
+            for (segment, form) in problem.constraints.drain(..).enumerate() {
+                problem.residuals.push(Residual {
+                    form,
+                    weight,
+                    sensor: Some(Sensor::Length { segment }),
+                    active: true,
+                });
+            }
+        }
         match noise.energy {
             Energy::Coefficients => problem.energy_weight = noise.energy_weight,
             Energy::Curve => {
@@ -278,6 +352,8 @@ impl ReconstructionProblem {
                         problem.residuals.push(Residual {
                             form,
                             weight: 2.0 * noise.energy_weight * weight,
+                            sensor: None,
+                            active: true,
                         });
                     }
                 }
@@ -299,6 +375,8 @@ impl ReconstructionProblem {
                     problem.residuals.push(Residual {
                         form,
                         weight: position_weight,
+                        sensor: Some(Sensor::Marker { knot: k }),
+                        active: true,
                     });
                 }
             }
@@ -318,7 +396,12 @@ impl ReconstructionProblem {
                 let weight = 1.0 / (speed * half_sigma * half_sigma);
                 for form in knot_direction(layout, knot, &tangent).expect("validated unit tangent")
                 {
-                    problem.residuals.push(Residual { form, weight });
+                    problem.residuals.push(Residual {
+                        form,
+                        weight,
+                        sensor: Some(Sensor::Imu { knot }),
+                        active: true,
+                    });
                 }
             }
         }
@@ -339,6 +422,111 @@ impl ReconstructionProblem {
     pub fn degrees_of_freedom(&self) -> usize {
         self.layout.num_variables() - self.num_gauge_rows()
     }
+
+    /// The layout of the unknowns.
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+
+    /// Each sensor with residuals in the objective, in order, and its number of scalar
+    /// residuals.
+    pub fn sensor_dimensions(&self) -> Vec<(Sensor, usize)> {
+        let mut out: Vec<(Sensor, usize)> = Vec::new();
+        for s in self.residuals.iter().filter_map(|r| r.sensor) {
+            match out.last_mut() {
+                Some((last, d)) if *last == s => *d += 1,
+                _ => out.push((s, 1)),
+            }
+        }
+        out
+    }
+
+    /// Takes `sensor`'s residuals out of the objective (an outlier); `false` if it has none.
+    pub fn reject(&mut self, sensor: Sensor) -> bool {
+        let mut found = false;
+        for r in self
+            .residuals
+            .iter_mut()
+            .filter(|r| r.sensor == Some(sensor))
+        {
+            r.active = false;
+            found = true;
+        }
+        found
+    }
+
+    /// Re-whitens every IMU residual with the parametric speed `sigma_k` of the curve `x` at
+    /// its knot, so that its square is `(theta / sigma_theta)^2` exactly to first order
+    /// (`map` starts from the mean length of the adjacent segments, which the knot speed of
+    /// a PH spline may differ from by a factor of two). Returns the largest relative change
+    /// of a weight.
+    pub fn rewhiten_tangents(&mut self, x: &[f64], sigma_tangent_deg: f64) -> f64 {
+        let half_sigma = 0.5 * sigma_tangent_deg.to_radians();
+        let layout = self.layout;
+        let mut change = 0.0f64;
+        for r in &mut self.residuals {
+            let Some(Sensor::Imu { knot }) = r.sensor else {
+                continue;
+            };
+            let (a0, b0) = layout.coefficient(x, knot);
+            let (a1, b1) = layout.coefficient(x, knot + 1);
+            let speed = (0.25 * ((a0 + a1).norm_sqr() + (b0 + b1).norm_sqr())).max(1e-6);
+            let weight = 1.0 / (speed * half_sigma * half_sigma);
+            if weight.is_finite() {
+                change = change.max((weight / r.weight - 1.0).abs());
+                r.weight = weight;
+            }
+        }
+        change
+    }
+
+    /// Puts a rejected `sensor` back into the objective.
+    pub fn readmit(&mut self, sensor: Sensor) {
+        for r in self
+            .residuals
+            .iter_mut()
+            .filter(|r| r.sensor == Some(sensor))
+        {
+            r.active = true;
+        }
+    }
+
+    /// The whitened sensor residuals at `x`, rejected ones included: for each scalar
+    /// residual its sensor, its value `sqrt(w) q(x)` (unit variance under the noise model)
+    /// and its gradient as row `i` of `jacobian` (resized to `rows x n`).
+    pub fn whitened_sensor_residuals(
+        &self,
+        x: &[f64],
+        jacobian: &mut DMatrix<f64>,
+    ) -> Vec<(Sensor, f64)> {
+        let rows: Vec<&Residual> = self
+            .residuals
+            .iter()
+            .filter(|r| r.sensor.is_some())
+            .collect();
+        *jacobian = DMatrix::zeros(rows.len(), self.num_variables());
+        rows.iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let scale = r.weight.sqrt();
+                r.form.add_gradient_to_row(x, scale, jacobian, i);
+                (r.sensor.expect("filtered"), scale * r.form.value(x))
+            })
+            .collect()
+    }
+
+    /// The Gauss-Newton Hessian of the objective at `x`: the prior's Hessian and the active
+    /// sensors' `sum w grad q grad q^T` (the information of the data), without the residual
+    /// curvature terms `w q hess q`. Positive semidefinite everywhere.
+    pub fn gauss_newton_hessian(&self, x: &[f64], hessian: &mut DMatrix<f64>) {
+        hessian.fill(0.0);
+        for q in &self.energy {
+            q.add_hessian(self.energy_weight, hessian);
+        }
+        for r in self.residuals.iter().filter(|r| r.active) {
+            r.form.add_gradient_outer_product(x, r.weight, hessian);
+        }
+    }
 }
 
 impl Problem for ReconstructionProblem {
@@ -355,6 +543,7 @@ impl Problem for ReconstructionProblem {
             + self
                 .residuals
                 .iter()
+                .filter(|r| r.active)
                 .map(|r| 0.5 * r.weight * r.form.value(x).powi(2))
                 .sum::<f64>()
     }
@@ -364,7 +553,7 @@ impl Problem for ReconstructionProblem {
         for q in &self.energy {
             q.add_gradient(x, self.energy_weight, gradient);
         }
-        for r in &self.residuals {
+        for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient(x, r.weight * r.form.value(x), gradient);
         }
     }
@@ -387,7 +576,7 @@ impl Problem for ReconstructionProblem {
         for q in &self.energy {
             q.add_hessian(self.energy_weight, hessian);
         }
-        for r in &self.residuals {
+        for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient_outer_product(x, r.weight, hessian);
             r.form.add_hessian(r.weight * r.form.value(x), hessian);
         }
@@ -491,35 +680,43 @@ mod tests {
     #[test]
     fn noise_aware_derivatives_match_finite_differences() {
         for (mode, planar) in [(Mode::Spatial, false), (Mode::Planar, true)] {
-            let layout = Layout {
-                mode,
-                num_segments: 3,
-            };
-            let m = measurements(3, planar, 77);
-            let noise = NoiseModel {
-                sigma_position_mm: 0.5,
-                sigma_tangent_deg: 3.0,
-                energy_weight: 0.7,
-                energy: Energy::Curve,
-            };
-            let problem = ReconstructionProblem::map(
-                layout,
-                &m,
-                1.1,
-                Selection {
-                    positions: true,
-                    tangents: true,
-                },
-                &noise,
-            );
-            assert_eq!(problem.num_constraints(), 3, "only the lengths are hard");
-            let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-            let x: Vec<f64> = (0..problem.num_variables())
-                .map(|_| rng.gen_range(-1.5..1.5))
-                .collect();
-            let lambda = [0.3, -1.2, 0.8];
-            let check = check_derivatives(&problem, &x, &lambda, 1e-5, 1.0);
-            assert!(check.max_error() < 1e-7, "{mode:?}: {check:?}");
+            for sigma_length_mm in [None, Some(2.0)] {
+                let layout = Layout {
+                    mode,
+                    num_segments: 3,
+                };
+                let m = measurements(3, planar, 77);
+                let noise = NoiseModel {
+                    sigma_position_mm: 0.5,
+                    sigma_tangent_deg: 3.0,
+                    energy_weight: 0.7,
+                    energy: Energy::Curve,
+                    sigma_length_mm,
+                };
+                let problem = ReconstructionProblem::map(
+                    layout,
+                    &m,
+                    1.1,
+                    Selection {
+                        positions: true,
+                        tangents: true,
+                    },
+                    &noise,
+                );
+                let hard = if sigma_length_mm.is_some() { 0 } else { 3 };
+                assert_eq!(
+                    problem.num_constraints(),
+                    hard,
+                    "only the lengths can be hard"
+                );
+                let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+                let x: Vec<f64> = (0..problem.num_variables())
+                    .map(|_| rng.gen_range(-1.5..1.5))
+                    .collect();
+                let lambda = [0.3, -1.2, 0.8];
+                let check = check_derivatives(&problem, &x, &lambda[..hard], 1e-5, 1.0);
+                assert!(check.max_error() < 1e-7, "{mode:?}: {check:?}");
+            }
         }
     }
 

@@ -5,11 +5,13 @@ use crate::error::Error;
 use crate::init::{self, initial_guess};
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
-use crate::problem::{NoiseModel, ReconstructionProblem, Selection};
+use crate::outliers::{check_sensors, OutlierPolicy, SensorCheck};
+use crate::problem::{NoiseModel, ReconstructionProblem, Selection, Sensor};
 use crate::solver::{
     self, IterationRecord, Problem, SolverOptions, SolverReport, SolverWorkspace, Termination,
 };
 use crate::spline::PhSpline;
+use crate::uncertainty::Posterior;
 use std::time::{Duration, Instant};
 
 /// Which curve model to use.
@@ -61,6 +63,13 @@ pub struct ReconstructOptions {
     /// Newton/SQP settings, in the problem's scaled units (lengths divided by the mean
     /// segment length).
     pub solver: SolverOptions,
+    /// Per-sensor residual tests of the noise-aware estimate, and whether a faulty sensor is
+    /// taken out (default: test at significance 1e-3 and report, keep every sensor).
+    pub outliers: OutlierPolicy,
+    /// Keep the Laplace posterior of the noise-aware estimate in
+    /// [`Reconstruction::posterior`] (for knot and sample uncertainties), even without
+    /// outlier tests.
+    pub uncertainty: bool,
 }
 
 /// How a reconstruction ended.
@@ -124,6 +133,19 @@ pub struct Report {
     pub solve_time: Duration,
     /// Every Newton iteration of every stage, when `options.solver.record_history` is set.
     pub history: Vec<IterationRecord>,
+    /// The segment lengths of the result, mm: the nominal ones for hard lengths, the
+    /// estimated ones for extensible segments.
+    pub segment_lengths_mm: Vec<f64>,
+    /// The residual test of every sensor the noise-aware estimate weighed (empty for the
+    /// exact estimator or [`OutlierPolicy::Ignore`]).
+    pub sensors: Vec<SensorCheck>,
+}
+
+impl Report {
+    /// The sensors found faulty (rejected or only flagged).
+    pub fn outliers(&self) -> impl Iterator<Item = &SensorCheck> {
+        self.sensors.iter().filter(|c| c.outlier || c.rejected)
+    }
 }
 
 impl std::fmt::Display for Report {
@@ -154,6 +176,9 @@ pub struct Reconstruction {
     pub spline: PhSpline,
     /// How it was found and how well it fits.
     pub report: Report,
+    /// The Laplace approximation of the posterior (noise-aware estimate, when outliers are
+    /// tested or [`ReconstructOptions::uncertainty`] is set): knot and sample covariances.
+    pub posterior: Option<Posterior>,
 }
 
 /// An exact solution whose elastic energy exceeds this multiple of the smooth estimate's
@@ -167,6 +192,10 @@ const RESTARTS: usize = 8;
 const MIN_RESTARTS_AFTER_SUCCESS: usize = 4;
 /// Iteration cap of each alternative start.
 const RESTART_ITERATIONS: usize = 150;
+/// Passes of re-whitening the IMU residuals with the estimate's knot speeds.
+const TANGENT_REWHITENING_PASSES: usize = 3;
+/// At most this share of the sensors is rejected as outliers.
+const MAX_REJECTED_SHARE: f64 = 1.0 / 3.0;
 
 /// Tolerance on `z` for the automatic planar test, relative to the backbone length.
 const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-12;
@@ -240,10 +269,37 @@ struct Stage {
     report: SolverReport,
     history: Vec<IterationRecord>,
     x: Vec<f64>,
+    multipliers: Vec<f64>,
     problem: ReconstructionProblem,
 }
 
-#[allow(clippy::too_many_arguments)]
+fn build_problem(
+    layout: Layout,
+    m: &Measurements,
+    unit_mm: f64,
+    selection: Selection,
+    estimator: &Estimator,
+) -> ReconstructionProblem {
+    match estimator {
+        Estimator::Exact => ReconstructionProblem::exact(layout, m, unit_mm, selection),
+        Estimator::NoiseAware(noise) => {
+            ReconstructionProblem::map(layout, m, unit_mm, selection, noise)
+        }
+    }
+}
+
+fn solve_stage(problem: ReconstructionProblem, start: &[f64], options: &SolverOptions) -> Stage {
+    let mut workspace = SolverWorkspace::new(&problem);
+    let report = solver::solve(&problem, start, options, &mut workspace);
+    Stage {
+        report,
+        history: workspace.history().to_vec(),
+        x: workspace.solution().to_vec(),
+        multipliers: workspace.multipliers().to_vec(),
+        problem,
+    }
+}
+
 fn run_stage(
     layout: Layout,
     m: &Measurements,
@@ -253,20 +309,8 @@ fn run_stage(
     start: &[f64],
     options: &SolverOptions,
 ) -> Stage {
-    let problem = match estimator {
-        Estimator::Exact => ReconstructionProblem::exact(layout, m, unit_mm, selection),
-        Estimator::NoiseAware(noise) => {
-            ReconstructionProblem::map(layout, m, unit_mm, selection, noise)
-        }
-    };
-    let mut workspace = SolverWorkspace::new(&problem);
-    let report = solver::solve(&problem, start, options, &mut workspace);
-    Stage {
-        report,
-        history: workspace.history().to_vec(),
-        x: workspace.solution().to_vec(),
-        problem,
-    }
+    let problem = build_problem(layout, m, unit_mm, selection, estimator);
+    solve_stage(problem, start, options)
 }
 
 /// Reconstructs the backbone from `measurements` (method note, sections 2 and 3).
@@ -319,12 +363,23 @@ fn warm_start(layout: Layout, previous: &PhSpline, unit_mm: f64) -> Option<Vec<f
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-fn reconstruct_with_start(
+/// The estimate of one set of measurements, before sensor tests.
+struct Fit {
+    stage: Stage,
+    layout: Layout,
+    unit_mm: f64,
+    iterations: usize,
+    history: Vec<IterationRecord>,
+    /// Only solutions with loops or cusps were found.
+    implausible: bool,
+}
+
+/// Start, solve and branch selection (method note 3.4-3.6) for `measurements`.
+fn fit(
     measurements: &Measurements,
     options: &ReconstructOptions,
     previous: Option<&PhSpline>,
-) -> Result<Reconstruction, Error> {
-    let started = Instant::now();
+) -> Result<Fit, Error> {
     let m = measurements;
     let exact = options.estimator == Estimator::Exact;
     let mode = choose_mode(m, options.mode, exact)?;
@@ -488,6 +543,263 @@ fn reconstruct_with_start(
         stage.x.clone_from(&smooth_start);
         stage.report.termination = Termination::Infeasible;
     }
+    if let (Estimator::NoiseAware(noise), true) = (estimator, has_tangents && !implausible) {
+        // The IMU residuals are whitened with the knot speeds of the estimate, and the
+        // estimate is refined with them (a fixed point; two passes reach it to well under a
+        // percent of each weight).
+        for _ in 0..TANGENT_REWHITENING_PASSES {
+            let mut problem = stage.problem.clone();
+            if problem.rewhiten_tangents(&stage.x, noise.sigma_tangent_deg) < 1e-3 {
+                break;
+            }
+            let refined = solve_stage(problem, &stage.x, &options.solver);
+            iterations += refined.report.iterations;
+            history.extend_from_slice(&refined.history);
+            if refined.report.termination != Termination::Converged {
+                break;
+            }
+            stage = refined;
+        }
+    }
+    Ok(Fit {
+        stage,
+        layout,
+        unit_mm,
+        iterations,
+        history,
+        implausible,
+    })
+}
+
+/// The measurements without `sensor` (lengths stay).
+fn without(m: &Measurements, sensor: Sensor) -> Result<Measurements, Error> {
+    match sensor {
+        Sensor::Marker { knot } => m.clone().without_position(knot),
+        Sensor::Imu { knot } => m.clone().without_tangent(knot),
+        Sensor::Length { .. } => Ok(m.clone()),
+    }
+}
+
+/// The Laplace posterior and the sensor tests of a noise-aware fit.
+fn posterior_and_checks(
+    fit: &Fit,
+    m: &Measurements,
+    rejected: &[Sensor],
+    significance: Option<f64>,
+) -> (Posterior, Vec<SensorCheck>) {
+    let stage = &fit.stage;
+    let posterior = Posterior::laplace(
+        &stage.problem,
+        &stage.x,
+        &stage.multipliers,
+        fit.unit_mm,
+        m.base_position_mm(),
+    );
+    let checks = significance
+        .map(|a| {
+            check_sensors(
+                &stage.problem,
+                &stage.x,
+                posterior.covariance(),
+                rejected,
+                a,
+            )
+        })
+        .unwrap_or_default();
+    (posterior, checks)
+}
+
+/// Takes the worst faulty sensor out of `current` (called when some sensor is an outlier or
+/// the fit has a loop): every sensor in turn is left out and the rest estimated from scratch
+/// (a faulty sensor also spoils the start); the sensor that disagrees most with the estimate
+/// of the others (the largest normal score of its prediction test), if it fails that test,
+/// is the one taken out. In the linear case this is Baarda's data snooping; here the
+/// re-estimation keeps a large fault from bending the shape it is judged against.
+fn reject_worst(
+    current: &Fit,
+    m: &Measurements,
+    options: &ReconstructOptions,
+    previous: Option<&PhSpline>,
+    rejected: &[Sensor],
+    significance: f64,
+) -> Result<Option<(Sensor, Fit)>, Error> {
+    let forced_mode = match current.layout.mode {
+        Mode::Planar => ModeChoice::Planar,
+        Mode::Spatial => ModeChoice::Spatial,
+    };
+    let trial_options = ReconstructOptions {
+        mode: forced_mode,
+        outliers: OutlierPolicy::Ignore,
+        uncertainty: false,
+        ..options.clone()
+    };
+    let mut remaining = m.clone();
+    for &s in rejected {
+        remaining = without(&remaining, s)?;
+    }
+    let candidates: Vec<Sensor> = current
+        .stage
+        .problem
+        .sensor_dimensions()
+        .into_iter()
+        .map(|(s, _)| s)
+        .filter(|s| !rejected.contains(s) && !matches!(s, Sensor::Length { .. }))
+        .collect();
+    let mut best: Option<(f64, Sensor, Fit)> = None;
+    let mut iterations = 0;
+    let mut history = Vec::new();
+    for sensor in candidates {
+        let reduced = without(&remaining, sensor)?;
+        let Ok(trial) = fit(&reduced, &trial_options, previous) else {
+            continue;
+        };
+        iterations += trial.iterations;
+        history.extend_from_slice(&trial.history);
+        if trial.implausible || trial.layout != current.layout {
+            continue;
+        }
+        // The same objective over the full sensor set, with this sensor left out.
+        let mut problem = current.stage.problem.clone();
+        for &s in rejected.iter().chain([&sensor]) {
+            problem.reject(s);
+        }
+        let stage = solve_stage(problem, &trial.stage.x, &options.solver);
+        iterations += stage.report.iterations;
+        history.extend_from_slice(&stage.history);
+        if stage.report.termination != Termination::Converged {
+            continue;
+        }
+        let candidate = Fit {
+            stage,
+            layout: current.layout,
+            unit_mm: current.unit_mm,
+            iterations: 0,
+            history: Vec::new(),
+            implausible: false,
+        };
+        let mut now_rejected = rejected.to_vec();
+        now_rejected.push(sensor);
+        let (_, checks) = posterior_and_checks(&candidate, m, &now_rejected, Some(significance));
+        let Some(check) = checks.iter().find(|c| c.sensor == sensor) else {
+            continue;
+        };
+        let score = normal_score(check.statistic, check.dof);
+        if check.outlier && best.as_ref().is_none_or(|(b, _, _)| score > *b) {
+            best = Some((score, sensor, candidate));
+        }
+    }
+    let Some((_, sensor, mut best)) = best else {
+        return Ok(None);
+    };
+    best.iterations = iterations;
+    best.history = history;
+    Ok(Some((sensor, best)))
+}
+
+/// The Wilson-Hilferty normal score of a chi-square statistic `t` with `dof` degrees of
+/// freedom: comparable across dimensions where p-values underflow.
+fn normal_score(t: f64, dof: usize) -> f64 {
+    if dof == 0 {
+        return f64::NEG_INFINITY;
+    }
+    let d = dof as f64;
+    let spread = 2.0 / (9.0 * d);
+    ((t / d).cbrt() - (1.0 - spread)) / spread.sqrt()
+}
+
+fn reconstruct_with_start(
+    measurements: &Measurements,
+    options: &ReconstructOptions,
+    previous: Option<&PhSpline>,
+) -> Result<Reconstruction, Error> {
+    let started = Instant::now();
+    let m = measurements;
+    let exact = options.estimator == Estimator::Exact;
+    let mut current = fit(m, options, previous)?;
+
+    // Sensor tests and the posterior of the noise-aware estimate; with rejection, the worst
+    // faulty sensor leaves the estimate while one fails its test (or the fit has a loop).
+    let mut posterior = None;
+    let mut sensors = Vec::new();
+    let significance = options.outliers.significance();
+    if !exact && (significance.is_some() || options.uncertainty) {
+        let mut rejected: Vec<Sensor> = Vec::new();
+        loop {
+            let (laplace, checks) = posterior_and_checks(&current, m, &rejected, significance);
+            posterior = Some(laplace);
+            sensors = checks;
+            let (OutlierPolicy::Reject { significance }, true) = (
+                options.outliers,
+                current.implausible || sensors.iter().any(|c| c.outlier && !c.rejected),
+            ) else {
+                break;
+            };
+            let testable = sensors
+                .iter()
+                .filter(|c| !matches!(c.sensor, Sensor::Length { .. }))
+                .count();
+            if rejected.len() + 1 > (MAX_REJECTED_SHARE * testable as f64).floor() as usize {
+                break;
+            }
+            match reject_worst(&current, m, options, previous, &rejected, significance)? {
+                Some((sensor, next)) => {
+                    rejected.push(sensor);
+                    let (iterations, history) = (current.iterations, current.history);
+                    current = next;
+                    current.iterations += iterations;
+                    let mut all = history;
+                    all.append(&mut current.history);
+                    current.history = all;
+                }
+                None => break,
+            }
+        }
+        // A sensor rejected before the worse one it covered for may agree with the rest
+        // now: it comes back if its prediction test passes and the estimate stays sound.
+        let passing: Vec<Sensor> = sensors
+            .iter()
+            .filter(|c| c.rejected && !c.outlier)
+            .map(|c| c.sensor)
+            .collect();
+        if !passing.is_empty() {
+            let mut problem = current.stage.problem.clone();
+            for &s in &passing {
+                problem.readmit(s);
+            }
+            let stage = solve_stage(problem, &current.stage.x, &options.solver);
+            let still: Vec<Sensor> = rejected
+                .iter()
+                .copied()
+                .filter(|s| !passing.contains(s))
+                .collect();
+            let trial = Fit {
+                stage,
+                layout: current.layout,
+                unit_mm: current.unit_mm,
+                iterations: 0,
+                history: Vec::new(),
+                implausible: false,
+            };
+            let (laplace, checks) = posterior_and_checks(&trial, m, &still, significance);
+            current.iterations += trial.stage.report.iterations;
+            current.history.extend_from_slice(&trial.stage.history);
+            if trial.stage.report.termination == Termination::Converged
+                && !checks.iter().any(|c| c.outlier && !c.rejected)
+            {
+                posterior = Some(laplace);
+                sensors = checks;
+                current.stage = trial.stage;
+            }
+        }
+    }
+    let (layout, unit_mm, implausible) = (current.layout, current.unit_mm, current.implausible);
+    let (stage, iterations, history) = (current.stage, current.iterations, current.history);
+    let mode = layout.mode;
+    let estimator = &options.estimator;
+    let spline_of = |x: &[f64]| {
+        let (a, b) = layout.coefficients(x, unit_mm.sqrt());
+        PhSpline::from_coefficients(a, b, m.base_position_mm())
+    };
 
     let spline = spline_of(&stage.x);
     let (status, mut message) = status_and_message(&stage);
@@ -514,10 +826,18 @@ fn reconstruct_with_start(
         cost: stage.problem.bending_energy(&stage.x) * unit_mm,
         num_constraints: stage.problem.num_constraints(),
         degrees_of_freedom: stage.problem.degrees_of_freedom(),
-        solve_time: started.elapsed(),
+        solve_time: Duration::ZERO,
         history,
+        segment_lengths_mm: spline.segment_lengths_mm(),
+        sensors,
     };
-    Ok(Reconstruction { spline, report })
+    let mut reconstruction = Reconstruction {
+        spline,
+        report,
+        posterior,
+    };
+    reconstruction.report.solve_time = started.elapsed();
+    Ok(reconstruction)
 }
 
 fn status_and_message(stage: &Stage) -> (Status, String) {

@@ -4,7 +4,7 @@ use crate::pose::{interpolate, PoseFile};
 use crate::spec::KnotSpec;
 use phshape::{
     reconstruct, reconstruct_from, shape_errors, Estimator, Measurements, ModeChoice, NoiseModel,
-    PhSpline, ReconstructOptions,
+    OutlierPolicy, PhSpline, ReconstructOptions,
 };
 use serde::Serialize;
 
@@ -25,6 +25,21 @@ pub struct Settings {
     pub sigma_position_mm: Option<f64>,
     /// IMU noise for the noise-aware estimate, degrees (default 2.5).
     pub sigma_tangent_deg: Option<f64>,
+    /// Extensible segments and their length noise (`None`: lengths hard).
+    pub length_noise: Option<LengthNoise>,
+    /// Take sensors that fail the outlier test out of the estimate (else only flag them).
+    pub reject_outliers: bool,
+    /// Per-sensor false-alarm probability of the outlier test.
+    pub outlier_significance: f64,
+}
+
+/// The length noise of extensible segments.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LengthNoise {
+    /// One standard deviation in mm, for every segment.
+    Millimetres(f64),
+    /// One standard deviation as a share of the mean nominal segment length.
+    Relative(f64),
 }
 
 impl Settings {
@@ -39,6 +54,9 @@ impl Settings {
             mode: ModeChoice::Auto,
             sigma_position_mm: None,
             sigma_tangent_deg: None,
+            length_noise: None,
+            reject_outliers: false,
+            outlier_significance: phshape::outliers::DEFAULT_SIGNIFICANCE,
         }
     }
 
@@ -53,12 +71,41 @@ impl Settings {
         )
     }
 
-    /// The estimator these settings ask for; errors name a bad sigma.
-    pub fn estimator(&self) -> anyhow::Result<Estimator> {
+    /// Checks the settings; errors name a bad sigma or significance.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        self.options(1.0).map(drop)
+    }
+
+    /// The reconstruction options these settings ask for, for a robot whose mean segment
+    /// length is `mean_segment_mm`; errors name a bad sigma or significance.
+    pub fn options(&self, mean_segment_mm: f64) -> anyhow::Result<ReconstructOptions> {
+        let a = self.outlier_significance;
+        if !(a > 0.0 && a < 1.0) {
+            anyhow::bail!("--outlier-significance: {a} is not a probability between 0 and 1");
+        }
+        Ok(ReconstructOptions {
+            mode: self.mode,
+            estimator: self.estimator(mean_segment_mm)?,
+            outliers: if self.reject_outliers {
+                OutlierPolicy::Reject { significance: a }
+            } else {
+                OutlierPolicy::Flag { significance: a }
+            },
+            uncertainty: true,
+            ..ReconstructOptions::default()
+        })
+    }
+
+    fn estimator(&self, mean_segment_mm: f64) -> anyhow::Result<Estimator> {
         if self.exact {
             return Ok(Estimator::Exact);
         }
         let mut noise = NoiseModel::default();
+        let mut sigma_length_mm = match self.length_noise {
+            Some(LengthNoise::Millimetres(mm)) => mm,
+            Some(LengthNoise::Relative(share)) => share * mean_segment_mm,
+            None => 1.0,
+        };
         for (flag, value, target) in [
             (
                 "--sigma-position-mm",
@@ -70,6 +117,11 @@ impl Settings {
                 self.sigma_tangent_deg,
                 &mut noise.sigma_tangent_deg,
             ),
+            (
+                "--sigma-length-mm",
+                self.length_noise.map(|_| sigma_length_mm),
+                &mut sigma_length_mm,
+            ),
         ] {
             if let Some(v) = value {
                 if !(v.is_finite() && v > 0.0) {
@@ -78,6 +130,7 @@ impl Settings {
                 *target = v;
             }
         }
+        noise.sigma_length_mm = self.length_noise.map(|_| sigma_length_mm);
         Ok(Estimator::NoiseAware(noise))
     }
 }
@@ -91,6 +144,10 @@ pub struct KnotsOut {
     pub position: Vec<[f64; 3]>,
     /// Reconstructed unit tangents.
     pub tangent: Vec<[f64; 3]>,
+    /// One standard deviation of each knot position per axis, mm (Laplace approximation of
+    /// the noise-aware estimate; absent for `--exact`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub std_mm: Option<Vec<[f64; 3]>>,
 }
 
 /// Samples of a result.
@@ -100,6 +157,32 @@ pub struct SamplesOut {
     pub arc_length: Vec<f64>,
     /// Positions, mm.
     pub position: Vec<[f64; 3]>,
+    /// One standard deviation of each sample position per axis, mm (absent for `--exact`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub std_mm: Option<Vec<[f64; 3]>>,
+}
+
+/// The residual test of one sensor.
+#[derive(Clone, Debug, Serialize)]
+pub struct SensorOut {
+    /// `"marker"`, `"imu"` or `"length"`.
+    pub sensor: &'static str,
+    /// 1-based knot (markers, IMUs) or segment (lengths).
+    pub index: usize,
+    /// Length of the whitened residual, in sigmas.
+    pub normalized_residual: f64,
+    /// Chi-square statistic of the residual against the other sensors.
+    pub statistic: f64,
+    /// Its degrees of freedom (0: the other sensors cannot check this one).
+    pub dof: usize,
+    /// Probability of so large a statistic from a sound sensor.
+    pub p_value: f64,
+    /// Share of the sensor's noise visible in its residual.
+    pub redundancy: f64,
+    /// Failed the test.
+    pub outlier: bool,
+    /// Left out of the estimate.
+    pub rejected: bool,
 }
 
 /// The solve report of a result.
@@ -126,6 +209,16 @@ pub struct ReportOut {
     pub num_constraints: usize,
     /// Free unknowns after the gauge is fixed.
     pub degrees_of_freedom: usize,
+    /// The sensors that failed the outlier test, named (`"IMU at knot 3"`).
+    pub outliers: Vec<String>,
+    /// The residual test of every sensor (noise-aware estimate).
+    pub sensors: Vec<SensorOut>,
+    /// Estimated segment lengths, mm (extensible segments only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimated_segment_lengths: Option<Vec<f64>>,
+    /// One standard deviation of each estimated length, mm (extensible segments only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub segment_length_std_mm: Option<Vec<f64>>,
 }
 
 /// Errors against the pose's ground truth.
@@ -266,11 +359,8 @@ pub fn solve_measurements(
     settings: &Settings,
     previous: Option<&PhSpline>,
 ) -> anyhow::Result<(PoseResult, PhSpline)> {
-    let options = ReconstructOptions {
-        mode: settings.mode,
-        estimator: settings.estimator()?,
-        ..ReconstructOptions::default()
-    };
+    let mean_segment_mm = measurements.total_length_mm() / measurements.num_segments() as f64;
+    let options = settings.options(mean_segment_mm)?;
     let shape = match previous {
         Some(previous) => reconstruct_from(measurements, &options, previous)?,
         None => reconstruct(measurements, &options)?,
@@ -290,6 +380,20 @@ pub fn solve_measurements(
         }
     });
     let report = &shape.report;
+    let posterior = shape.posterior.as_ref();
+    let std_of = |covariances: Vec<nalgebra::Matrix3<f64>>| {
+        covariances
+            .iter()
+            .map(|c| array(phshape::uncertainty::axis_std(c)))
+            .collect()
+    };
+    let extensible = matches!(
+        options.estimator,
+        Estimator::NoiseAware(NoiseModel {
+            sigma_length_mm: Some(_),
+            ..
+        })
+    );
     let result = PoseResult {
         name,
         time: None,
@@ -300,10 +404,12 @@ pub fn solve_measurements(
             arc_length: spline.knot_arc_lengths_mm().to_vec(),
             position: (0..=n).map(|k| array(spline.knot_position_mm(k))).collect(),
             tangent: (0..=n).map(|k| array(spline.knot_tangent(k))).collect(),
+            std_mm: posterior.map(|p| std_of(p.knot_covariances_mm2())),
         }),
         samples: Some(SamplesOut {
             arc_length: samples.iter().map(|p| p.arc_length_mm).collect(),
             position: samples.iter().map(|p| array(p.position_mm)).collect(),
+            std_mm: posterior.map(|p| std_of(p.sample_covariances_mm2(settings.samples))),
         }),
         report: Some(ReportOut {
             iterations: report.iterations,
@@ -316,6 +422,26 @@ pub fn solve_measurements(
             mode: report.mode.name(),
             num_constraints: report.num_constraints,
             degrees_of_freedom: report.degrees_of_freedom,
+            outliers: report.outliers().map(|c| c.sensor.to_string()).collect(),
+            sensors: report
+                .sensors
+                .iter()
+                .map(|c| SensorOut {
+                    sensor: c.sensor.kind(),
+                    index: c.sensor.index() + 1,
+                    normalized_residual: c.normalized_residual,
+                    statistic: c.statistic,
+                    dof: c.dof,
+                    p_value: c.p_value,
+                    redundancy: c.redundancy,
+                    outlier: c.outlier,
+                    rejected: c.rejected,
+                })
+                .collect(),
+            estimated_segment_lengths: extensible.then(|| report.segment_lengths_mm.clone()),
+            segment_length_std_mm: posterior
+                .filter(|_| extensible)
+                .map(|p| p.segment_length_std_mm()),
         }),
         errors,
     };

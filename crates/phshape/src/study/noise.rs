@@ -7,7 +7,7 @@
 //!   circle of such axes) by an angle uniform in `[0, max]` degrees, or by `|g|` for a Gaussian
 //!   `g` of standard deviation `max` degrees.
 
-use crate::Measurements;
+use crate::{Measurements, NoiseModel};
 use nalgebra::{Rotation3, Unit, Vector3};
 use rand::Rng;
 
@@ -42,6 +42,28 @@ impl SensorNoise {
             tangent_deg,
             kind: NoiseKind::Uniform,
             perturb_base: false,
+        }
+    }
+}
+
+impl SensorNoise {
+    /// The noise model whose sigmas match this noise, one standard deviation per position
+    /// coordinate and per tangent axis: uniform `a / sqrt 3` and `max / sqrt 6` (an angle
+    /// uniform in `[0, max]` has mean square `max^2 / 3`, shared by the two axes
+    /// perpendicular to the tangent), Gaussian `a` and `max / sqrt 2`. The other settings are
+    /// the defaults'.
+    pub fn matched_model(&self) -> NoiseModel {
+        let (position, tangent) = match self.kind {
+            NoiseKind::Uniform => (
+                self.position_mm / 3f64.sqrt(),
+                self.tangent_deg / 6f64.sqrt(),
+            ),
+            NoiseKind::Gaussian => (self.position_mm, self.tangent_deg / 2f64.sqrt()),
+        };
+        NoiseModel {
+            sigma_position_mm: position,
+            sigma_tangent_deg: tangent,
+            ..NoiseModel::default()
         }
     }
 }

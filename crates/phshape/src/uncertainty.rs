@@ -1,0 +1,228 @@
+//! The Laplace (Gauss-Newton) uncertainty of the noise-aware estimate.
+//!
+//! The noise-aware objective is a negative log posterior,
+//! `F(x) = w E(x) + sum_k (q_k(x) / sigma_k)^2 / 2`, minimized on the manifold of the hard
+//! constraints `c(x) = 0` with the gauge fixed by rows `G` (method note, sections 3.2-3.3).
+//! Near the estimate `x*` the posterior is approximately Gaussian on the tangent space of that
+//! manifold: with `Z` an orthonormal basis of the null space of `[J; G]` and `H` the
+//! Hessian of the Lagrangian `F + lambda^T c` at the estimate (the curvature of `F` along the
+//! manifold; where it is not positive definite there, as away from a minimum, the
+//! Gauss-Newton Hessian of `F` stands in),
+//!
+//! ```text
+//! Sigma_x = Z (Z^T H Z)^{-1} Z^T.
+//! ```
+//!
+//! Any derived quantity `p(x)` (knot positions, samples, segment lengths) then has the
+//! covariance `D Sigma_x D^T` with `D = dp/dx`, taken here by central differences of the
+//! spline itself, so that every quantity the spline computes propagates the same way.
+
+use crate::layout::Layout;
+use crate::problem::ReconstructionProblem;
+use crate::spline::PhSpline;
+use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
+
+/// Eigenvalues of `A^T A` below this share of the largest span the null space of `A`.
+const NULL_SPACE_TOLERANCE: f64 = 1e-10;
+/// Eigenvalues of the reduced information below this share of the largest are floored to it:
+/// directions neither the data nor the prior determine (none on well-posed problems).
+const INFORMATION_FLOOR: f64 = 1e-12;
+/// Central-difference step, relative to `1 + |x|_inf` (scaled units).
+const DIFFERENCE_STEP: f64 = 1e-6;
+
+/// An orthonormal basis of the null space of `a` (`rows x n`), as the columns of an
+/// `n x (n - rank)` matrix.
+pub(crate) fn null_space_basis(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.ncols();
+    if a.nrows() == 0 {
+        return DMatrix::identity(n, n);
+    }
+    let eigen = SymmetricEigen::new(a.tr_mul(a));
+    let largest = eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
+    let columns: Vec<usize> = (0..n)
+        .filter(|&i| eigen.eigenvalues[i] <= NULL_SPACE_TOLERANCE * largest)
+        .collect();
+    DMatrix::from_fn(n, columns.len(), |r, c| eigen.eigenvectors[(r, columns[c])])
+}
+
+/// Whether `Z^T H Z` is positive definite (its smallest eigenvalue above the floor).
+fn positive_definite_on(h: &DMatrix<f64>, z: &DMatrix<f64>) -> bool {
+    let reduced = z.tr_mul(&(h * z));
+    let eigen = SymmetricEigen::new((&reduced + reduced.transpose()) * 0.5);
+    let largest = eigen.eigenvalues.amax();
+    eigen.eigenvalues.min() > INFORMATION_FLOOR * largest && largest.is_finite()
+}
+
+/// `(Z^T H Z)^{-1}` mapped back, `Z (Z^T H Z)^{-1} Z^T`, with the eigenvalues of the reduced
+/// matrix floored at [`INFORMATION_FLOOR`] times the largest.
+pub(crate) fn reduced_inverse(h: &DMatrix<f64>, z: &DMatrix<f64>) -> DMatrix<f64> {
+    let reduced = z.tr_mul(&(h * z));
+    let reduced = (&reduced + reduced.transpose()) * 0.5;
+    let eigen = SymmetricEigen::new(reduced);
+    let floor = INFORMATION_FLOOR * eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
+    let inverse_values = eigen.eigenvalues.map(|v| 1.0 / v.max(floor));
+    let vectors = z * &eigen.eigenvectors;
+    let scaled = DMatrix::from_fn(vectors.nrows(), vectors.ncols(), |r, c| {
+        vectors[(r, c)] * inverse_values[c]
+    });
+    scaled * vectors.transpose()
+}
+
+/// The Gaussian (Laplace) approximation of the posterior of a noise-aware estimate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Posterior {
+    layout: Layout,
+    unit_mm: f64,
+    base_mm: Vector3<f64>,
+    x: Vec<f64>,
+    /// Covariance of the unknowns, scaled units.
+    covariance: DMatrix<f64>,
+}
+
+impl Posterior {
+    /// The Laplace approximation at the estimate `x` with constraint multipliers
+    /// `multipliers`.
+    pub(crate) fn laplace(
+        problem: &ReconstructionProblem,
+        x: &[f64],
+        multipliers: &[f64],
+        unit_mm: f64,
+        base_mm: Vector3<f64>,
+    ) -> Self {
+        use crate::solver::Problem;
+        let (n, m, g) = (
+            problem.num_variables(),
+            problem.num_constraints(),
+            problem.num_gauge_rows(),
+        );
+        let mut jacobian = DMatrix::zeros(m, n);
+        problem.constraint_jacobian(x, &mut jacobian);
+        let mut gauge = DMatrix::zeros(g, n);
+        problem.gauge_rows(x, &mut gauge);
+        let mut a = DMatrix::zeros(m + g, n);
+        a.view_mut((0, 0), (m, n)).copy_from(&jacobian);
+        a.view_mut((m, 0), (g, n)).copy_from(&gauge);
+        let z = null_space_basis(&a);
+        // The exact Hessian of the Lagrangian is the curvature of the log posterior on the
+        // constraint manifold; at a saddle or an unconverged iterate it may be indefinite
+        // there, and the Gauss-Newton information (always semidefinite) stands in.
+        let mut hessian = DMatrix::zeros(n, n);
+        problem.lagrangian_hessian(x, multipliers, &mut hessian);
+        if !positive_definite_on(&hessian, &z) {
+            problem.gauss_newton_hessian(x, &mut hessian);
+        }
+        Self {
+            layout: problem.layout(),
+            unit_mm,
+            base_mm,
+            x: x.to_vec(),
+            covariance: reduced_inverse(&hessian, &z),
+        }
+    }
+
+    /// Covariance of the unknowns (scaled units: coefficients over `sqrt(unit)`).
+    pub(crate) fn covariance(&self) -> &DMatrix<f64> {
+        &self.covariance
+    }
+
+    fn spline_at(&self, x: &[f64]) -> PhSpline {
+        let (a, b) = self.layout.coefficients(x, self.unit_mm.sqrt());
+        PhSpline::from_coefficients(a, b, self.base_mm)
+    }
+
+    /// Covariance of `quantity(spline)` (any vector the spline determines), by central
+    /// differences of the spline in the unknowns.
+    pub fn covariance_of(&self, quantity: impl Fn(&PhSpline) -> Vec<f64>) -> DMatrix<f64> {
+        let n = self.x.len();
+        let step = DIFFERENCE_STEP * (1.0 + self.x.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+        let outputs = quantity(&self.spline_at(&self.x)).len();
+        let mut derivative = DMatrix::zeros(outputs, n);
+        let mut shifted = self.x.clone();
+        for j in 0..n {
+            shifted[j] = self.x[j] + step;
+            let plus = quantity(&self.spline_at(&shifted));
+            shifted[j] = self.x[j] - step;
+            let minus = quantity(&self.spline_at(&shifted));
+            shifted[j] = self.x[j];
+            for (i, (p, q)) in plus.iter().zip(&minus).enumerate() {
+                derivative[(i, j)] = (p - q) / (2.0 * step);
+            }
+        }
+        &derivative * &self.covariance * derivative.transpose()
+    }
+
+    /// The 3x3 covariance of every knot position, mm^2 (zero at the anchored base).
+    pub fn knot_covariances_mm2(&self) -> Vec<Matrix3<f64>> {
+        let knots = self.layout.num_segments + 1;
+        let full = self.covariance_of(|s| {
+            (0..knots)
+                .flat_map(|k| s.knot_position_mm(k).iter().copied().collect::<Vec<_>>())
+                .collect()
+        });
+        blocks(&full, knots)
+    }
+
+    /// The 3x3 covariance of each of `count` points uniform in arc length (those of
+    /// [`PhSpline::sample_uniform`]), mm^2.
+    pub fn sample_covariances_mm2(&self, count: usize) -> Vec<Matrix3<f64>> {
+        let full = self.covariance_of(|s| {
+            s.sample_uniform(count)
+                .iter()
+                .flat_map(|p| p.position_mm.iter().copied().collect::<Vec<_>>())
+                .collect()
+        });
+        blocks(&full, count)
+    }
+
+    /// One standard deviation of each segment's length, mm (zero for hard lengths).
+    pub fn segment_length_std_mm(&self) -> Vec<f64> {
+        let full = self.covariance_of(|s| s.segment_lengths_mm());
+        full.diagonal().iter().map(|v| v.max(0.0).sqrt()).collect()
+    }
+}
+
+/// The 3x3 diagonal blocks of a `3 count x 3 count` covariance.
+fn blocks(full: &DMatrix<f64>, count: usize) -> Vec<Matrix3<f64>> {
+    (0..count)
+        .map(|i| {
+            let block = full.view((3 * i, 3 * i), (3, 3));
+            let symmetric = (block + block.transpose()) * 0.5;
+            Matrix3::from_fn(|r, c| symmetric[(r, c)])
+        })
+        .collect()
+}
+
+/// Per-axis standard deviations (square roots of the diagonal) of a covariance.
+pub fn axis_std(covariance: &Matrix3<f64>) -> Vector3<f64> {
+    Vector3::from_fn(|i, _| covariance[(i, i)].max(0.0).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_null_space_basis_is_orthonormal_and_annihilated() {
+        let a = DMatrix::from_row_slice(2, 4, &[1.0, 2.0, 0.0, -1.0, 0.0, 1.0, 1.0, 3.0]);
+        let z = null_space_basis(&a);
+        assert_eq!(z.ncols(), 2);
+        assert!((&a * &z).amax() < 1e-12);
+        assert!((z.tr_mul(&z) - DMatrix::identity(2, 2)).amax() < 1e-12);
+    }
+
+    #[test]
+    fn the_reduced_inverse_is_the_constrained_covariance() {
+        // Gaussian with precision H on the plane x0 + x1 + x2 = 0: the covariance is the
+        // top-left block of the inverse of the KKT matrix [[H, a^T], [a, 0]].
+        let h = DMatrix::from_row_slice(3, 3, &[4.0, 1.0, 0.0, 1.0, 3.0, 0.5, 0.0, 0.5, 2.0]);
+        let a = DMatrix::from_row_slice(1, 3, &[1.0, 1.0, 1.0]);
+        let sigma = reduced_inverse(&h, &null_space_basis(&a));
+        let mut kkt = DMatrix::zeros(4, 4);
+        kkt.view_mut((0, 0), (3, 3)).copy_from(&h);
+        kkt.view_mut((3, 0), (1, 3)).copy_from(&a);
+        kkt.view_mut((0, 3), (3, 1)).copy_from(&a.transpose());
+        let block = kkt.try_inverse().unwrap().view((0, 0), (3, 3)).into_owned();
+        assert!((&sigma - &block).amax() < 1e-12, "{sigma} vs {block}");
+        assert!((&a * &sigma).amax() < 1e-12);
+    }
+}
