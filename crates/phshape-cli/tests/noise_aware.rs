@@ -4,9 +4,9 @@
 mod common;
 
 use phshape::study::noise::{perturbed, SensorNoise};
-use phshape::{reconstruct, shape_errors, ReconstructOptions, Status};
+use phshape::{reconstruct, ReconstructOptions, Status};
 use phshape_cli::commands::reconstruct::{measurements, Settings};
-use phshape_cli::pose::{interpolate, PoseFile};
+use phshape_cli::pose::PoseFile;
 use rand::SeedableRng;
 
 const CASES: [(&str, &str); 9] = [
@@ -32,13 +32,7 @@ fn for_each_case(mut f: impl FnMut(&str, &str, &phshape::Measurements, &PoseFile
     }
 }
 
-fn rms_mm(pose: &PoseFile, spline: &phshape::PhSpline) -> f64 {
-    let truth = pose.ground_truth().unwrap().unwrap();
-    let total: f64 = pose.segment_lengths.iter().sum();
-    shape_errors(spline, &truth, interpolate(&truth, total))
-        .unwrap()
-        .rms_mm
-}
+use common::rms_mm;
 
 /// Measured on exact data: at most 2.9 mm (0.54 %, planar_s_pos_neg P12 with every tangent);
 /// fusion of every sensor at most 0.3 mm.

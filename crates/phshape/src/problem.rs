@@ -455,31 +455,6 @@ impl ReconstructionProblem {
         found
     }
 
-    /// Re-whitens every IMU residual with the parametric speed `sigma_k` of the curve `x` at
-    /// its knot, so that its square is `(theta / sigma_theta)^2` exactly to first order
-    /// (`map` starts from the mean length of the adjacent segments, which the knot speed of
-    /// a PH spline may differ from by a factor of two). Returns the largest relative change
-    /// of a weight.
-    pub fn rewhiten_tangents(&mut self, x: &[f64], sigma_tangent_deg: f64) -> f64 {
-        let half_sigma = 0.5 * sigma_tangent_deg.to_radians();
-        let layout = self.layout;
-        let mut change = 0.0f64;
-        for r in &mut self.residuals {
-            let Some(Sensor::Imu { knot }) = r.sensor else {
-                continue;
-            };
-            let (a0, b0) = layout.coefficient(x, knot);
-            let (a1, b1) = layout.coefficient(x, knot + 1);
-            let speed = (0.25 * ((a0 + a1).norm_sqr() + (b0 + b1).norm_sqr())).max(1e-6);
-            let weight = 1.0 / (speed * half_sigma * half_sigma);
-            if weight.is_finite() {
-                change = change.max((weight / r.weight - 1.0).abs());
-                r.weight = weight;
-            }
-        }
-        change
-    }
-
     /// Puts a rejected `sensor` back into the objective.
     pub fn readmit(&mut self, sensor: Sensor) {
         for r in self

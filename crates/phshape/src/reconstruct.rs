@@ -192,8 +192,6 @@ const RESTARTS: usize = 8;
 const MIN_RESTARTS_AFTER_SUCCESS: usize = 4;
 /// Iteration cap of each alternative start.
 const RESTART_ITERATIONS: usize = 150;
-/// Passes of re-whitening the IMU residuals with the estimate's knot speeds.
-const TANGENT_REWHITENING_PASSES: usize = 3;
 /// At most this share of the sensors is rejected as outliers.
 const MAX_REJECTED_SHARE: f64 = 1.0 / 3.0;
 
@@ -374,6 +372,21 @@ struct Fit {
     implausible: bool,
 }
 
+impl Fit {
+    /// A fit of the same model with another solve (a plausible one), its iterations not
+    /// yet counted.
+    fn with_stage(&self, stage: Stage) -> Fit {
+        Fit {
+            stage,
+            layout: self.layout,
+            unit_mm: self.unit_mm,
+            iterations: 0,
+            history: Vec::new(),
+            implausible: false,
+        }
+    }
+}
+
 /// Start, solve and branch selection (method note 3.4-3.6) for `measurements`.
 fn fit(
     measurements: &Measurements,
@@ -543,24 +556,6 @@ fn fit(
         stage.x.clone_from(&smooth_start);
         stage.report.termination = Termination::Infeasible;
     }
-    if let (Estimator::NoiseAware(noise), true) = (estimator, has_tangents && !implausible) {
-        // The IMU residuals are whitened with the knot speeds of the estimate, and the
-        // estimate is refined with them (a fixed point; two passes reach it to well under a
-        // percent of each weight).
-        for _ in 0..TANGENT_REWHITENING_PASSES {
-            let mut problem = stage.problem.clone();
-            if problem.rewhiten_tangents(&stage.x, noise.sigma_tangent_deg) < 1e-3 {
-                break;
-            }
-            let refined = solve_stage(problem, &stage.x, &options.solver);
-            iterations += refined.report.iterations;
-            history.extend_from_slice(&refined.history);
-            if refined.report.termination != Termination::Converged {
-                break;
-            }
-            stage = refined;
-        }
-    }
     Ok(Fit {
         stage,
         layout,
@@ -669,14 +664,7 @@ fn reject_worst(
         if stage.report.termination != Termination::Converged {
             continue;
         }
-        let candidate = Fit {
-            stage,
-            layout: current.layout,
-            unit_mm: current.unit_mm,
-            iterations: 0,
-            history: Vec::new(),
-            implausible: false,
-        };
+        let candidate = current.with_stage(stage);
         let mut now_rejected = rejected.to_vec();
         now_rejected.push(sensor);
         let (_, checks) = posterior_and_checks(&candidate, m, &now_rejected, Some(significance));
@@ -772,14 +760,7 @@ fn reconstruct_with_start(
                 .copied()
                 .filter(|s| !passing.contains(s))
                 .collect();
-            let trial = Fit {
-                stage,
-                layout: current.layout,
-                unit_mm: current.unit_mm,
-                iterations: 0,
-                history: Vec::new(),
-                implausible: false,
-            };
+            let trial = current.with_stage(stage);
             let (laplace, checks) = posterior_and_checks(&trial, m, &still, significance);
             current.iterations += trial.stage.report.iterations;
             current.history.extend_from_slice(&trial.stage.history);

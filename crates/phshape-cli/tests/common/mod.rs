@@ -30,3 +30,26 @@ pub fn elastica_poses() -> Vec<PathBuf> {
     files.sort();
     files
 }
+
+/// Every public pose, parsed.
+pub fn elastica_pose_files() -> Vec<phshape_cli::pose::PoseFile> {
+    elastica_poses()
+        .iter()
+        .map(|path| {
+            phshape_cli::pose::PoseFile::parse(&std::fs::read_to_string(path).unwrap()).unwrap()
+        })
+        .collect()
+}
+
+/// RMS distance by arc length between `spline` and the pose's ground-truth centerline, mm.
+pub fn rms_mm(pose: &phshape_cli::pose::PoseFile, spline: &phshape::PhSpline) -> f64 {
+    let truth = pose.ground_truth().unwrap().unwrap();
+    let total: f64 = pose.segment_lengths.iter().sum();
+    phshape::shape_errors(
+        spline,
+        &truth,
+        phshape_cli::pose::interpolate(&truth, total),
+    )
+    .unwrap()
+    .rms_mm
+}
