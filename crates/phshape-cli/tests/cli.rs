@@ -797,3 +797,64 @@ fn calibration_from_markers_recovers_the_imu_frames() {
     assert!(run.status.success());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_json_carries_uncertainty_sensor_tests_and_estimated_lengths() {
+    let pose = data("planar_c_pos_stations.json");
+    let out = phshape(&["reconstruct", &pose, "--samples", "5"]);
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let knot_std = v["knots"]["std_mm"].as_array().unwrap();
+    assert_eq!(knot_std.len(), 4);
+    // The base is the anchor; every other knot is uncertain, within the sigmas' reach.
+    assert!(knot_std[0].as_array().unwrap().iter().all(|s| s == 0.0));
+    for std in &knot_std[1..] {
+        let norm = std
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_f64().unwrap().powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(norm > 1e-3 && norm < 5.0, "knot std {std}");
+    }
+    assert_eq!(v["samples"]["std_mm"].as_array().unwrap().len(), 5);
+    let sensors = v["report"]["sensors"].as_array().unwrap();
+    // Three markers past the anchor and four IMUs, each tested.
+    assert_eq!(sensors.len(), 7, "{sensors:?}");
+    for s in sensors {
+        let p = s["p_value"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{s}");
+        assert_eq!(s["outlier"], false, "exact data raise no alarm: {s}");
+    }
+    assert_eq!(v["report"]["outliers"].as_array().unwrap().len(), 0);
+    assert!(v["report"].get("estimated_segment_lengths").is_none());
+
+    let out = phshape(&["reconstruct", &pose, "--extensible", "--reject-outliers"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let lengths = v["report"]["estimated_segment_lengths"].as_array().unwrap();
+    assert_eq!(lengths.len(), 3);
+    for l in lengths {
+        assert!((l.as_f64().unwrap() - 175.0).abs() < 1.0, "{l}");
+    }
+    assert_eq!(
+        v["report"]["segment_length_std_mm"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+
+    let out = phshape(&["reconstruct", &pose, "--sigma-length-mm", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        v["message"].as_str().unwrap().contains("--sigma-length-mm"),
+        "{v}"
+    );
+}

@@ -34,9 +34,10 @@ fn for_each_case(mut f: impl FnMut(&str, &str, &phshape::Measurements, &PoseFile
 
 use common::rms_mm;
 
-/// Measured on exact data: at most 2.9 mm (0.54 %, planar_s_pos_neg P12 with every tangent);
-/// fusion of every sensor at most 0.3 mm.
-const EXACT_DATA_RMS_BOUND_MM: f64 = 3.2;
+/// Measured on exact data: at most 3.9 mm (0.72 %, planar_s_pos_neg P12 with every tangent:
+/// the prior's bias at the default weight 10, 2.8 mm at weight 1); fusion of every sensor at
+/// most 0.3 mm.
+const EXACT_DATA_RMS_BOUND_MM: f64 = 4.2;
 
 #[test]
 fn exact_data_always_converge_and_stay_accurate() {

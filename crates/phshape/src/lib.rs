@@ -36,7 +36,7 @@
 //! assert!((shape.spline.knot_position_mm(2) - on_arc(200.0)).norm() < 1e-8);
 //! // The default, noise-aware estimate (1 mm markers) meets them to well within the noise.
 //! let estimate = reconstruct(&measurements, &ReconstructOptions::default())?;
-//! assert!(estimate.report.max_position_residual_mm < 0.1);
+//! assert!(estimate.report.max_position_residual_mm < 0.5);
 //! assert!((shape.spline.total_length_mm() - 200.0).abs() < 1e-8);
 //! # Ok::<(), phshape::Error>(())
 //! ```

@@ -204,19 +204,21 @@ pub struct NoiseModel {
 }
 
 impl Default for NoiseModel {
-    /// 1 mm markers, 2.5 degree IMUs (the BNO055 of the paper), energy weight 1.
+    /// 1 mm markers, 2.5 degree IMUs (the BNO055 of the paper), energy weight 10.
     ///
-    /// The weight was measured, not derived (`docs/method-notes.md`): under the paper's noise
-    /// with matched sigmas, weights of 10-100 lower the median error of vision-only and P23
-    /// estimates by about a fifth, 1000 over-smooths S shapes, and below 0.1 some solves stop
-    /// converging; on exact data weight 10 adds 0.4-1.1 mm of bias in nine of the 54 public
-    /// cases. Weight 1 keeps exact data exact; a larger sigma strengthens the prior in the same
-    /// way as a larger weight.
+    /// The energy is a Gaussian prior on the coefficients whose one hyperparameter, the
+    /// weight, was chosen for noisy data (`docs/noise-aware.md`): under the paper's noise with
+    /// matched sigmas, weights of 10-100 lower the median error of vision-only and P23
+    /// estimates by about a fifth against weight 1, and only from weight 3 up does adding a
+    /// marker to the IMUs never raise the mean error (weight 1: a single interior marker on S
+    /// shapes did, by up to 15 %); 1000 over-smooths S shapes, and below 0.1 some solves stop
+    /// converging. The price is bias on exact data: the worst public case goes from 2.8 to
+    /// 3.9 mm RMS.
     fn default() -> Self {
         Self {
             sigma_position_mm: 1.0,
             sigma_tangent_deg: 2.5,
-            energy_weight: 1.0,
+            energy_weight: 10.0,
             energy: Energy::Coefficients,
             sigma_length_mm: None,
         }

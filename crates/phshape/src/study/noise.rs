@@ -44,6 +44,15 @@ impl SensorNoise {
             perturb_base: false,
         }
     }
+
+    /// Gaussian noise: standard deviation `position_mm` per coordinate, tangent angles
+    /// `|N(0, tangent_deg)|`; base exact.
+    pub fn gaussian(position_mm: f64, tangent_deg: f64) -> Self {
+        Self {
+            kind: NoiseKind::Gaussian,
+            ..Self::uniform(position_mm, tangent_deg)
+        }
+    }
 }
 
 impl SensorNoise {
