@@ -2,7 +2,7 @@
 //! scales, millimetre axes, a legend. SVG text is drawn by the viewer, so no font has to be
 //! installed where phshape runs.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::fmt::Write;
 
 /// One polyline of a figure.
@@ -24,6 +24,9 @@ pub struct Series {
     pub segments: bool,
     /// Legend entry.
     pub label: Option<String>,
+    /// Position covariance of each point, mm^2, for a shaded 1-sigma band around the line
+    /// (empty: no band).
+    pub band: Vec<Matrix3<f64>>,
 }
 
 impl Series {
@@ -38,6 +41,7 @@ impl Series {
             markers: false,
             segments: false,
             label: None,
+            band: Vec::new(),
         }
     }
 
@@ -65,6 +69,39 @@ const MARGIN_L: f64 = 70.0;
 const MARGIN_B: f64 = 50.0;
 const MARGIN_T: f64 = 50.0;
 const MARGIN_R: f64 = 20.0;
+
+/// The outline of a series' 1-sigma band in the projection on `axes`: each point moved by
+/// `+-sqrt(n^T C n) n`, with `n` the unit normal of the projected line and `C` the point's
+/// projected covariance, one side forward and the other back.
+fn band_outline(series: &Series, axes: (usize, usize)) -> Option<Vec<(f64, f64)>> {
+    let count = series.points.len();
+    if series.band.len() != count || count < 2 {
+        return None;
+    }
+    let pick = |p: &Vector3<f64>| Vector2::new(p[axes.0], p[axes.1]);
+    let mut upper = Vec::with_capacity(count);
+    let mut lower = Vec::with_capacity(count);
+    for (i, (p, c)) in series.points.iter().zip(&series.band).enumerate() {
+        let (before, after) = (
+            &series.points[i.saturating_sub(1)],
+            &series.points[(i + 1).min(count - 1)],
+        );
+        let direction = pick(after) - pick(before);
+        let normal = Vector2::new(-direction.y, direction.x).try_normalize(1e-12)?;
+        let projected = Matrix2::new(
+            c[(axes.0, axes.0)],
+            c[(axes.0, axes.1)],
+            c[(axes.1, axes.0)],
+            c[(axes.1, axes.1)],
+        );
+        let sigma = normal.dot(&(projected * normal)).max(0.0).sqrt();
+        let (a, b) = (pick(p) + sigma * normal, pick(p) - sigma * normal);
+        upper.push((a.x, a.y));
+        lower.push((b.x, b.y));
+    }
+    upper.extend(lower.into_iter().rev());
+    Some(upper)
+}
 
 /// A "nice" tick step (1, 2 or 5 times a power of ten) for a range.
 fn tick_step(range: f64) -> f64 {
@@ -166,6 +203,21 @@ fn panel(out: &mut String, figure: &Figure, x0: f64, axes: (usize, usize), names
     for s in &figure.series {
         if s.points.is_empty() {
             continue;
+        }
+        if let Some(outline) = band_outline(s, axes) {
+            let outline: Vec<String> = outline
+                .iter()
+                .map(|&(x, y)| {
+                    let (px, py) = to_px(x, y);
+                    format!("{px:.2},{py:.2}")
+                })
+                .collect();
+            let _ = write!(
+                out,
+                r#"<polygon points="{}" fill="{}" fill-opacity="0.22" stroke="none"/>"#,
+                outline.join(" "),
+                s.color
+            );
         }
         let path: Vec<String> = s
             .points
@@ -348,6 +400,40 @@ pub fn write_figure(path: &std::path::Path, svg: &str) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_band_lies_one_sigma_normal_to_the_line() {
+        // A line along x in the x-y panel; covariance 4 mm^2 along y, 100 along x (which a
+        // band normal to the line must ignore) and a large z that the x-y panel does not see.
+        let points: Vec<Vector3<f64>> = (0..5).map(|i| Vector3::new(i as f64, 0.0, 0.0)).collect();
+        let c = Matrix3::from_diagonal(&Vector3::new(100.0, 4.0, 900.0));
+        let series = Series {
+            band: vec![c; 5],
+            ..Series::line(points, "red", 1.0)
+        };
+        let outline = band_outline(&series, (0, 1)).unwrap();
+        assert_eq!(outline.len(), 10);
+        for (i, &(x, y)) in outline.iter().enumerate() {
+            let expected_x = if i < 5 { i } else { 9 - i } as f64;
+            assert!((x - expected_x).abs() < 1e-12);
+            assert!((y.abs() - 2.0).abs() < 1e-12, "{y}");
+        }
+        assert!(render_svg(&Figure {
+            title: String::new(),
+            series: vec![series.clone()],
+            spatial: false
+        })
+        .contains("<polygon"));
+        // In the x-z panel the normal is z: sigma 30.
+        let outline = band_outline(&series, (0, 2)).unwrap();
+        assert!((outline[0].1.abs() - 30.0).abs() < 1e-12);
+        // Without one covariance per point there is no band.
+        let bare = Series {
+            band: vec![c; 4],
+            ..series
+        };
+        assert!(band_outline(&bare, (0, 1)).is_none());
+    }
 
     #[test]
     fn renders_panels_series_and_legend() {

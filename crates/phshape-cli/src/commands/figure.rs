@@ -75,10 +75,18 @@ pub fn reconstruction_figure(
     let samples = result.samples.as_ref()?;
     let knots = result.knots.as_ref()?;
     let mut series = sensor_series(pose, settings);
-    series.push(
-        Series::line(points(&samples.position), "#d62728", 2.0)
-            .labelled(format!("reconstruction ({})", result.status)),
-    );
+    series.push(Series {
+        band: samples.covariance_mm2.clone().unwrap_or_default(),
+        ..Series::line(points(&samples.position), "#d62728", 2.0).labelled(format!(
+            "reconstruction ({}{})",
+            result.status,
+            if samples.covariance_mm2.is_some() {
+                ", 1-sigma band"
+            } else {
+                ""
+            }
+        ))
+    });
     series.push(Series {
         markers: true,
         ..Series::line(points(&knots.position), "#d62728", 1.0)

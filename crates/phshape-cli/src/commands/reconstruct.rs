@@ -160,6 +160,9 @@ pub struct SamplesOut {
     /// One standard deviation of each sample position per axis, mm (absent for `--exact`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub std_mm: Option<Vec<[f64; 3]>>,
+    /// The covariance of each sample position, mm^2, for figures (not in the JSON).
+    #[serde(skip)]
+    pub covariance_mm2: Option<Vec<nalgebra::Matrix3<f64>>>,
 }
 
 /// The residual test of one sensor.
@@ -381,12 +384,13 @@ pub fn solve_measurements(
     });
     let report = &shape.report;
     let posterior = shape.posterior.as_ref();
-    let std_of = |covariances: Vec<nalgebra::Matrix3<f64>>| {
+    let std_of = |covariances: &[nalgebra::Matrix3<f64>]| {
         covariances
             .iter()
             .map(|c| array(phshape::uncertainty::axis_std(c)))
             .collect()
     };
+    let sample_covariances = posterior.map(|p| p.sample_covariances_mm2(settings.samples));
     let extensible = matches!(
         options.estimator,
         Estimator::NoiseAware(NoiseModel {
@@ -404,12 +408,13 @@ pub fn solve_measurements(
             arc_length: spline.knot_arc_lengths_mm().to_vec(),
             position: (0..=n).map(|k| array(spline.knot_position_mm(k))).collect(),
             tangent: (0..=n).map(|k| array(spline.knot_tangent(k))).collect(),
-            std_mm: posterior.map(|p| std_of(p.knot_covariances_mm2())),
+            std_mm: posterior.map(|p| std_of(&p.knot_covariances_mm2())),
         }),
         samples: Some(SamplesOut {
             arc_length: samples.iter().map(|p| p.arc_length_mm).collect(),
             position: samples.iter().map(|p| array(p.position_mm)).collect(),
-            std_mm: posterior.map(|p| std_of(p.sample_covariances_mm2(settings.samples))),
+            std_mm: sample_covariances.as_deref().map(std_of),
+            covariance_mm2: sample_covariances,
         }),
         report: Some(ReportOut {
             iterations: report.iterations,
