@@ -160,6 +160,19 @@ enum StudyCommand {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Time reconstructions on this machine: N = 3 with every sensor mix, cold and warm
+    /// started, and the growth of the solve time with the number of segments.
+    #[command(
+        after_help = "Example:\n  phshape bench --budget-ms 300 --segments 3,6,12,25,50,100,200\n\nPrints a markdown table (median and 90th-percentile time per solve, iterations, solves timed) and the fitted growth exponent. Build with --release: a debug build is many times slower. The same cases run under `cargo bench -p phshape` (divan)."
+    )]
+    Bench {
+        /// Wall time spent timing each case, ms.
+        #[arg(long, default_value_t = 300)]
+        budget_ms: u64,
+        /// Segment counts of the growth table.
+        #[arg(long, value_delimiter = ',', default_value = "3,6,12,25,50,100,200")]
+        segments: Vec<usize>,
+    },
     /// Estimate the camera-from-earth rotation and each IMU's mounting axis from a calibration
     /// capture, and write them into the robot file.
     #[command(
@@ -563,6 +576,22 @@ fn run_study(study: StudyCommand) -> anyhow::Result<bool> {
     Ok(true)
 }
 
+fn run_bench(budget_ms: u64, segments: Vec<usize>) -> anyhow::Result<bool> {
+    if segments.is_empty() || segments.contains(&0) {
+        return Err(phshape_cli::InputError(anyhow::anyhow!(
+            "--segments: give positive segment counts, e.g. 3,6,12"
+        ))
+        .into());
+    }
+    let settings = phshape_cli::commands::bench::BenchSettings {
+        budget: std::time::Duration::from_millis(budget_ms.max(1)),
+        segments,
+    };
+    let table = phshape_cli::commands::bench::run(&settings, |case| eprintln!("timing {case}"))?;
+    print!("{table}");
+    Ok(true)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
@@ -608,6 +637,10 @@ fn main() -> ExitCode {
                 None => reconstruct(&input, &settings, output.as_ref(), format, plot.as_deref()),
             }
         }
+        Command::Bench {
+            budget_ms,
+            segments,
+        } => run_bench(budget_ms, segments),
         Command::Demo { plot } => phshape_cli::commands::demo::run(&plot).map(|table| {
             print!("{table}");
             true

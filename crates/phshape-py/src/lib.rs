@@ -11,7 +11,7 @@ use phshape::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList};
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -185,13 +185,36 @@ impl Result {
         d.set_item("mode", r.mode.name())?;
         d.set_item("num_constraints", r.num_constraints)?;
         d.set_item("degrees_of_freedom", r.degrees_of_freedom)?;
+        let outliers: Vec<String> = r.outliers().map(|c| c.sensor.to_string()).collect();
+        d.set_item("outliers", outliers)?;
+        let sensors = PyList::empty(py);
+        for c in &r.sensors {
+            let s = PyDict::new(py);
+            s.set_item("sensor", c.sensor.kind())?;
+            s.set_item("index", c.sensor.index() + 1)?;
+            s.set_item("normalized_residual", c.normalized_residual)?;
+            s.set_item("statistic", c.statistic)?;
+            s.set_item("dof", c.dof)?;
+            s.set_item("p_value", c.p_value)?;
+            s.set_item("redundancy", c.redundancy)?;
+            s.set_item("outlier", c.outlier)?;
+            s.set_item("rejected", c.rejected)?;
+            sensors.append(s)?;
+        }
+        d.set_item("sensors", sensors)?;
         Ok(d)
     }
 
-    /// Per-sample 1-sigma position uncertainty: not available from this estimator yet.
+    /// Per-sample 1-sigma position uncertainty per axis, mm, shape (samples, 3), from the
+    /// Laplace posterior of the noise-aware estimate; None for the exact estimator.
     #[getter]
-    fn std(&self) -> Option<f64> {
-        None
+    fn std<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        let Some(posterior) = self.shape.posterior.as_ref() else {
+            return Ok(None);
+        };
+        let covariances = posterior.sample_covariances_mm2(self.samples);
+        let std = covariances.iter().map(phshape::uncertainty::axis_std);
+        array2(py, points(std)).map(Some)
     }
 
     /// Positions at the given arc lengths (mm, clamped to the backbone), shape (n, 3).

@@ -77,7 +77,15 @@ def test_at_evaluates_anywhere_and_samples_are_uniform():
     assert np.allclose(np.diff(result.arc_length), 52.5)
     assert np.allclose(result.at(result.arc_length), result.points, atol=1e-9)
     assert np.allclose(result.at([525.0])[0], result.knot_points[-1], atol=1e-9)
-    assert result.std is None
+    # The noise-aware estimate's 1-sigma spread, as the CLI reports it; none when exact.
+    expected = cli("reconstruct", str(ELASTICA / "spatial_helix.json"), "--positions", "none", "--samples", "11")
+    assert result.std.shape == (11, 3)
+    assert np.abs(result.std - np.array(expected["samples"]["std_mm"])).max() < 1e-6
+    assert np.all(result.std[0] == 0.0) and np.all(result.std[-1] > 0.0)
+    assert result.report["outliers"] == expected["report"]["outliers"] == []
+    assert len(result.report["sensors"]) == len(expected["report"]["sensors"]) == 4
+    exact = phshape.reconstruct(pose["segment_lengths"], tangents=pose["tangents"], exact=True)
+    assert exact.std is None
 
 
 def test_imu_tangents_follow_the_material_frames():

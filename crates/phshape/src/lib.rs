@@ -41,6 +41,7 @@
 //! # Ok::<(), phshape::Error>(())
 //! ```
 
+pub mod benchmark;
 pub mod constraints;
 mod error;
 pub mod hopf;

@@ -1,5 +1,6 @@
 //! One module per `phshape` subcommand.
 
+pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod figure;

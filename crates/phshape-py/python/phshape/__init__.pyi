@@ -31,10 +31,14 @@ class Result:
         """Reconstructed unit tangents at the knots, shape (N + 1, 3)."""
     @property
     def report(self) -> Dict[str, Any]:
-        """iterations, max_constraint_residual, cost, solve_time_us and more, as in the CLI."""
+        """iterations, max_constraint_residual, cost, solve_time_us, outliers (the names of the
+        sensors that failed their residual test), sensors (one test per sensor) and more, as in
+        the CLI's JSON report."""
     @property
     def std(self) -> Optional[np.ndarray]:
-        """Per-sample 1-sigma position uncertainty, when the estimator gives one (None today)."""
+        """Per-sample 1-sigma position uncertainty per axis, mm, shape (samples, 3), from the
+        Laplace posterior of the noise-aware estimate (the CLI's ``samples.std_mm``); None with
+        ``exact=True``."""
     def at(self, arc_lengths: ArrayLike) -> np.ndarray:
         """Positions at the given arc lengths (mm, clamped to the backbone), shape (n, 3)."""
 

@@ -1,0 +1,116 @@
+//! `phshape bench`: the benchmark table of `docs/performance.md` on the user's machine, without
+//! a harness: median and 90th-percentile time per solve, iterations, and the growth with the
+//! number of segments (the cases of [`phshape::benchmark`], shared with `cargo bench`).
+
+use phshape::benchmark::{estimate_only, growth_exponent, time_case, Case, Sensors, Timing};
+use phshape::ReconstructOptions;
+use std::fmt::Write;
+use std::time::Duration;
+
+/// Settings of a benchmark run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchSettings {
+    /// Wall time spent timing each case (at least three solves are timed).
+    pub budget: Duration,
+    /// Segment counts of the growth table.
+    pub segments: Vec<usize>,
+}
+
+impl Default for BenchSettings {
+    fn default() -> Self {
+        Self {
+            budget: Duration::from_millis(300),
+            segments: vec![3, 6, 12, 25, 50, 100, 200],
+        }
+    }
+}
+
+fn micros(d: Duration) -> String {
+    let us = d.as_secs_f64() * 1e6;
+    if us < 100.0 {
+        format!("{us:.1}")
+    } else {
+        format!("{us:.0}")
+    }
+}
+
+fn row(out: &mut String, label: &str, t: &Timing) {
+    let _ = writeln!(
+        out,
+        "| {label} | {} | {} | {} | {}{} |",
+        micros(t.median),
+        micros(t.p90),
+        t.iterations,
+        t.repetitions,
+        if t.converged { "" } else { " (not converged)" }
+    );
+}
+
+/// Runs the benchmark and returns the markdown report; `progress` is told each case's name
+/// before it runs.
+pub fn run(settings: &BenchSettings, mut progress: impl FnMut(&str)) -> anyhow::Result<String> {
+    let mut out = String::new();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let _ = writeln!(
+        out,
+        "phshape bench: one thread per solve, {} ms per case ({threads} threads available; the solve uses one)\n",
+        settings.budget.as_millis()
+    );
+    let full = ReconstructOptions::default();
+    let estimate = estimate_only();
+    let _ = writeln!(
+        out,
+        "## N = 3 (525 mm helix arc, exact sensors)\n\n| case | median us | p90 us | iterations | solves timed |\n|---|---|---|---|---|"
+    );
+    for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+        for (options, what) in [(&estimate, "estimate"), (&full, "with tests and posterior")] {
+            for warm in [false, true] {
+                let label = format!(
+                    "{}, {}, {what}",
+                    sensors.name(),
+                    if warm { "warm" } else { "cold" }
+                );
+                progress(&label);
+                let case = Case::new(3, sensors, warm, options)?;
+                row(
+                    &mut out,
+                    &label,
+                    &time_case(&case, options, 3, settings.budget)?,
+                );
+            }
+        }
+    }
+    for sensors in [Sensors::Vision, Sensors::Imu] {
+        let _ = writeln!(
+            out,
+            "\n## Growth with N: {}, estimate only\n\n| case | median us | p90 us | iterations | solves timed |\n|---|---|---|---|---|",
+            sensors.name()
+        );
+        let mut cold_points = Vec::new();
+        let mut warm_points = Vec::new();
+        for &n in &settings.segments {
+            for warm in [false, true] {
+                let label = format!("N = {n}, {}", if warm { "warm" } else { "cold" });
+                progress(&format!("{}: {label}", sensors.name()));
+                let case = Case::new(n, sensors, warm, &estimate)?;
+                let timing = time_case(&case, &estimate, 3, settings.budget)?;
+                row(&mut out, &label, &timing);
+                if warm {
+                    warm_points.push((n, timing.median));
+                } else {
+                    cold_points.push((n, timing.median));
+                }
+            }
+        }
+        for (what, points) in [("cold", &cold_points), ("warm", &warm_points)] {
+            if let Some(p) = growth_exponent(points) {
+                let _ = writeln!(
+                    out,
+                    "\nTime ~ N^{p:.2} ({what}, least squares over N = {:?}).",
+                    settings.segments
+                );
+            }
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,61 @@
+//! `cargo bench -p phshape`: the reconstruction cases of `phshape::benchmark` (the same ones
+//! `phshape bench` times without a harness), one thread, release build.
+//!
+//! - N = 3 with vision only, IMU only, fusion and the paper's P23, cold and warm started, the
+//!   estimate alone and with the default sensor tests and posterior;
+//! - the growth with N for vision only and IMU only.
+
+use divan::Bencher;
+use phshape::benchmark::{estimate_only, Case, Sensors};
+use phshape::ReconstructOptions;
+
+fn main() {
+    divan::main();
+}
+
+const MIXES: [Sensors; 4] = [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23];
+
+fn bench_case(
+    bencher: Bencher,
+    n: usize,
+    sensors: Sensors,
+    warm: bool,
+    options: ReconstructOptions,
+) {
+    let case = Case::new(n, sensors, warm, &options).expect("benchmark case");
+    bencher.bench_local(|| case.solve(&options).expect("solves"));
+}
+
+#[divan::bench(args = MIXES)]
+fn n3_cold(bencher: Bencher, sensors: Sensors) {
+    bench_case(bencher, 3, sensors, false, estimate_only());
+}
+
+#[divan::bench(args = MIXES)]
+fn n3_warm(bencher: Bencher, sensors: Sensors) {
+    bench_case(bencher, 3, sensors, true, estimate_only());
+}
+
+#[divan::bench(args = MIXES)]
+fn n3_warm_with_tests_and_posterior(bencher: Bencher, sensors: Sensors) {
+    bench_case(bencher, 3, sensors, true, ReconstructOptions::default());
+}
+
+/// Segment counts of the growth benchmarks (larger N take seconds per solve until the banded
+/// solver lands; `phshape bench --segments ...` reaches them).
+const SEGMENTS: [usize; 5] = [3, 6, 12, 25, 50];
+
+#[divan::bench(args = SEGMENTS, sample_count = 20)]
+fn vision_cold(bencher: Bencher, n: usize) {
+    bench_case(bencher, n, Sensors::Vision, false, estimate_only());
+}
+
+#[divan::bench(args = SEGMENTS, sample_count = 20)]
+fn imu_cold(bencher: Bencher, n: usize) {
+    bench_case(bencher, n, Sensors::Imu, false, estimate_only());
+}
+
+#[divan::bench(args = SEGMENTS, sample_count = 20)]
+fn imu_warm(bencher: Bencher, n: usize) {
+    bench_case(bencher, n, Sensors::Imu, true, estimate_only());
+}

@@ -1,0 +1,240 @@
+//! Benchmark cases and a timer without a harness, shared by `phshape bench` and the divan
+//! benchmarks (`cargo bench -p phshape`), so that both measure the same thing.
+//!
+//! The backbone is a 525 mm rod (the paper's length) bent as a helix arc (radius 250 mm,
+//! pitch angle 20 degrees: about a third of a turn), cut into `N` equal segments, its knot
+//! positions and tangents exact. A warm start is the solution of the same rod a frame
+//! earlier, when the helix was 1 % less curved (a small motion of the manipulator).
+
+use crate::{reconstruct, reconstruct_from, Measurements, OutlierPolicy, PhSpline};
+use crate::{Error, ReconstructOptions};
+use nalgebra::Vector3;
+use std::time::{Duration, Instant};
+
+/// Total length of the benchmark rod, mm.
+pub const ROD_LENGTH_MM: f64 = 525.0;
+
+/// Which sensors a case reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sensors {
+    /// A marker at every knot.
+    Vision,
+    /// An IMU at every knot.
+    Imu,
+    /// Every marker and every IMU.
+    Fusion,
+    /// Every IMU and the markers at knots 2 and 3 (the paper's P23; for `N = 3`).
+    P23,
+}
+
+impl Sensors {
+    /// A short name for tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Vision => "vision",
+            Self::Imu => "IMU",
+            Self::Fusion => "fusion",
+            Self::P23 => "P23 + IMUs",
+        }
+    }
+}
+
+impl std::fmt::Display for Sensors {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The benchmark rod at arc length `s`, with curvature scaled by `bend` (1 at the measured
+/// frame): position and unit tangent.
+fn helix(s: f64, bend: f64) -> (Vector3<f64>, Vector3<f64>) {
+    let radius = 250.0 / bend;
+    let (cos, sin) = (20f64.to_radians().cos(), 20f64.to_radians().sin());
+    let phi = s * cos / radius;
+    let position = Vector3::new(radius * phi.sin(), radius * (1.0 - phi.cos()), s * sin);
+    let tangent = Vector3::new(cos * phi.cos(), cos * phi.sin(), sin);
+    (position, tangent)
+}
+
+/// The measurements of the benchmark rod in `n` segments, curvature scaled by `bend`.
+pub fn rod(n: usize, sensors: Sensors, bend: f64) -> Result<Measurements, Error> {
+    let l = ROD_LENGTH_MM / n as f64;
+    let mut m = Measurements::new(vec![l; n])?;
+    for k in 0..=n {
+        let (p, t) = helix(k as f64 * l, bend);
+        let marker = match sensors {
+            Sensors::Vision | Sensors::Fusion => true,
+            Sensors::Imu => k == 0,
+            Sensors::P23 => k <= 2,
+        };
+        if marker {
+            m = m.with_position(k, p)?;
+        }
+        if sensors != Sensors::Vision {
+            m = m.with_tangent(k, t)?;
+        }
+    }
+    Ok(m)
+}
+
+/// One benchmark case: the measurements and, for warm starts, the previous frame's shape.
+#[derive(Clone, Debug)]
+pub struct Case {
+    /// Segments.
+    pub segments: usize,
+    /// Sensors read.
+    pub sensors: Sensors,
+    /// The frame to reconstruct.
+    pub measurements: Measurements,
+    /// The previous frame's solution (warm start), or `None` for a cold start.
+    pub previous: Option<PhSpline>,
+}
+
+impl Case {
+    /// The case of `n` segments, cold or warm started, solved with `options`.
+    pub fn new(
+        n: usize,
+        sensors: Sensors,
+        warm: bool,
+        options: &ReconstructOptions,
+    ) -> Result<Self, Error> {
+        let previous = if warm {
+            Some(reconstruct(&rod(n, sensors, 0.99)?, options)?.spline)
+        } else {
+            None
+        };
+        Ok(Self {
+            segments: n,
+            sensors,
+            measurements: rod(n, sensors, 1.0)?,
+            previous,
+        })
+    }
+
+    /// One reconstruction of the case.
+    pub fn solve(&self, options: &ReconstructOptions) -> Result<crate::Reconstruction, Error> {
+        match &self.previous {
+            Some(previous) => reconstruct_from(&self.measurements, options, previous),
+            None => reconstruct(&self.measurements, options),
+        }
+    }
+}
+
+/// The estimate alone: the noise-aware default without the sensor tests and posterior
+/// (those are measured separately: they are not part of the solve).
+pub fn estimate_only() -> ReconstructOptions {
+    ReconstructOptions {
+        outliers: OutlierPolicy::Ignore,
+        uncertainty: false,
+        ..ReconstructOptions::default()
+    }
+}
+
+/// Timings of repeated solves of one case.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Timing {
+    /// Median wall time of one solve.
+    pub median: Duration,
+    /// 90th percentile.
+    pub p90: Duration,
+    /// Solver iterations of one solve.
+    pub iterations: usize,
+    /// Solves timed.
+    pub repetitions: usize,
+    /// Whether the solve converged.
+    pub converged: bool,
+}
+
+/// Times `case` until `budget` is spent (at least `min_repetitions` solves), after one
+/// untimed solve that warms caches.
+pub fn time_case(
+    case: &Case,
+    options: &ReconstructOptions,
+    min_repetitions: usize,
+    budget: Duration,
+) -> Result<Timing, Error> {
+    let first = case.solve(options)?;
+    let mut times = Vec::new();
+    let started = Instant::now();
+    while times.len() < min_repetitions.max(1) || started.elapsed() < budget {
+        let t = Instant::now();
+        let r = case.solve(options)?;
+        times.push(t.elapsed());
+        std::hint::black_box(r);
+        if times.len() >= 100_000 {
+            break;
+        }
+    }
+    times.sort();
+    let at = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
+    Ok(Timing {
+        median: at(0.5),
+        p90: at(0.9),
+        iterations: first.report.iterations,
+        repetitions: times.len(),
+        converged: first.report.status == crate::Status::Converged,
+    })
+}
+
+/// The exponent `p` of `time ~ N^p`, by least squares on `(log N, log time)`.
+pub fn growth_exponent(points: &[(usize, Duration)]) -> Option<f64> {
+    if points.len() < 2 {
+        return None;
+    }
+    let xy: Vec<(f64, f64)> = points
+        .iter()
+        .map(|(n, t)| ((*n as f64).ln(), t.as_secs_f64().max(1e-12).ln()))
+        .collect();
+    let k = xy.len() as f64;
+    let (mx, my) = (
+        xy.iter().map(|p| p.0).sum::<f64>() / k,
+        xy.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    let sxx: f64 = xy.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = xy.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rod_is_a_unit_speed_helix() {
+        // Consecutive knots 1 mm apart along the arc are 1 mm apart in space (to curvature
+        // order), and the tangent is the derivative of the position.
+        let h = 1e-4;
+        for s in [0.0, 100.0, 400.0] {
+            let (p0, t) = helix(s, 1.0);
+            let (p1, _) = helix(s + h, 1.0);
+            assert!(((p1 - p0) / h - t).norm() < 1e-6);
+            assert!((t.norm() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn every_case_reconstructs_its_rod() {
+        for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+            for warm in [false, true] {
+                let case = Case::new(3, sensors, warm, &estimate_only()).unwrap();
+                let r = case.solve(&estimate_only()).unwrap();
+                assert_eq!(r.report.status, crate::Status::Converged, "{sensors:?}");
+                let (tip, _) = helix(ROD_LENGTH_MM, 1.0);
+                assert!(
+                    (r.spline.knot_position_mm(3) - tip).norm() < 1.0,
+                    "{sensors:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_growth_exponent_of_a_power_law_is_its_power() {
+        let points: Vec<(usize, Duration)> = [3usize, 6, 12, 25]
+            .iter()
+            .map(|&n| (n, Duration::from_secs_f64(2e-6 * (n as f64).powf(1.5))))
+            .collect();
+        assert!((growth_exponent(&points).unwrap() - 1.5).abs() < 1e-3);
+        assert_eq!(growth_exponent(&points[..1]), None);
+    }
+}
