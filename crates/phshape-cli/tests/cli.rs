@@ -597,15 +597,18 @@ fn the_exact_reconstruction_matches_its_golden_output() {
         &std::fs::read_to_string(data("planar_c_pos_stations.exact.golden.json")).unwrap(),
     )
     .unwrap();
-    // Compared numerically (solver roundoff may differ across machines), without the timing
-    // and the iteration count.
+    // Compared numerically, without the timing and the iteration count: the solver stops at
+    // an optimality tolerance of 1e-9 (scaled units), which leaves the shape free to ~1e-6 mm
+    // along flat directions, so a different path to the same solution (roundoff across
+    // machines, or a change of step, as the Newton-step acceptance of the speed issue moved
+    // the tip by 1.4e-6 mm) stays within 1e-5.
     let strip = |mut v: Value| {
         let report = v["report"].as_object_mut().unwrap();
         report.remove("solve_time_us");
         report.remove("iterations");
         v
     };
-    assert_close(&strip(golden), &strip(actual), 1e-6, "");
+    assert_close(&strip(golden), &strip(actual), 1e-5, "");
 }
 
 /// A pose line of a circular arc of `radius` (525 mm, three segments), with the markers and

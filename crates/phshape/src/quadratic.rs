@@ -7,9 +7,14 @@
 //! windows are short and the assembled Jacobians and Hessians are banded.
 
 use nalgebra::DMatrix;
+use std::sync::OnceLock;
 
 /// A quadratic form on a window of `x`.
-#[derive(Clone, Debug, PartialEq)]
+///
+/// Built densely; evaluated through its nonzeros (a compressed copy made on first use and
+/// dropped by every builder method), since the forms of the PH model are block-sparse:
+/// displacements pair only the coefficients of one segment, directions only `a` with `b`.
+#[derive(Clone, Debug)]
 pub struct LocalQuadratic {
     offset: usize,
     len: usize,
@@ -17,7 +22,30 @@ pub struct LocalQuadratic {
     matrix: Vec<f64>,
     linear: Vec<f64>,
     constant: f64,
+    sparse: OnceLock<Nonzeros>,
 }
+
+impl PartialEq for LocalQuadratic {
+    fn eq(&self, other: &Self) -> bool {
+        (self.offset, self.len, self.constant) == (other.offset, other.len, other.constant)
+            && self.matrix == other.matrix
+            && self.linear == other.linear
+    }
+}
+
+/// The nonzeros of a form, window-local indices.
+#[derive(Clone, Debug, Default)]
+struct Nonzeros {
+    /// `(i, j, M_ij)` for every nonzero of `M` (both triangles).
+    matrix: Vec<(u32, u32, f64)>,
+    /// `(i, g_i)` for every nonzero of `g`.
+    linear: Vec<(u32, f64)>,
+    /// Indices where the gradient can be nonzero (rows of `M` or `g` with a nonzero), sorted.
+    active: Vec<u32>,
+}
+
+/// Gradient buffers of at most this length live on the stack.
+const STACK_WINDOW: usize = 64;
 
 impl LocalQuadratic {
     /// The zero form on `x[offset .. offset + len]`.
@@ -28,6 +56,58 @@ impl LocalQuadratic {
             matrix: vec![0.0; len * len],
             linear: vec![0.0; len],
             constant: 0.0,
+            sparse: OnceLock::new(),
+        }
+    }
+
+    fn nonzeros(&self) -> &Nonzeros {
+        self.sparse.get_or_init(|| {
+            let n = self.len;
+            let mut out = Nonzeros::default();
+            for i in 0..n {
+                let mut active = self.linear[i] != 0.0;
+                if active {
+                    out.linear.push((i as u32, self.linear[i]));
+                }
+                for j in 0..n {
+                    let m = self.matrix[i * n + j];
+                    if m != 0.0 {
+                        out.matrix.push((i as u32, j as u32, m));
+                        active = true;
+                    }
+                }
+                if active {
+                    out.active.push(i as u32);
+                }
+            }
+            out
+        })
+    }
+
+    /// The gradient on the window (`2 M w + g`) into `out` (window length, zeroed here).
+    fn window_gradient(&self, w: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        let nz = self.nonzeros();
+        for &(i, j, m) in &nz.matrix {
+            out[i as usize] += 2.0 * m * w[j as usize];
+        }
+        for &(i, g) in &nz.linear {
+            out[i as usize] += g;
+        }
+    }
+
+    /// Calls `f` with the window gradient, from a stack buffer for short windows.
+    fn with_window_gradient<R>(&self, x: &[f64], f: impl FnOnce(&[f64]) -> R) -> R {
+        let w = self.window(x);
+        if self.len <= STACK_WINDOW {
+            let mut buffer = [0.0; STACK_WINDOW];
+            let gradient = &mut buffer[..self.len];
+            self.window_gradient(w, gradient);
+            f(gradient)
+        } else {
+            let mut gradient = vec![0.0; self.len];
+            self.window_gradient(w, &mut gradient);
+            f(&gradient)
         }
     }
 
@@ -55,6 +135,7 @@ impl LocalQuadratic {
     pub fn add_symmetric_product(&mut self, scale: f64, p: &[f64], q: &[f64]) {
         debug_assert_eq!(p.len(), self.len);
         debug_assert_eq!(q.len(), self.len);
+        self.sparse.take();
         let n = self.len;
         for i in 0..n {
             if p[i] == 0.0 && q[i] == 0.0 {
@@ -68,6 +149,7 @@ impl LocalQuadratic {
 
     /// Adds `scale * p^T w` to the linear part.
     pub fn add_linear(&mut self, scale: f64, p: &[f64]) {
+        self.sparse.take();
         for (g, v) in self.linear.iter_mut().zip(p) {
             *g += scale * v;
         }
@@ -75,6 +157,7 @@ impl LocalQuadratic {
 
     /// Adds a constant.
     pub fn add_constant(&mut self, value: f64) {
+        self.sparse.take();
         self.constant += value;
     }
 
@@ -87,6 +170,7 @@ impl LocalQuadratic {
             other.offset >= self.offset && other.offset + other.len <= self.offset + self.len,
             "window of the added form must lie inside this one"
         );
+        self.sparse.take();
         let shift = other.offset - self.offset;
         let (n, m) = (self.len, other.len);
         for i in 0..m {
@@ -105,12 +189,13 @@ impl LocalQuadratic {
     /// `q(x)`.
     pub fn value(&self, x: &[f64]) -> f64 {
         let w = self.window(x);
-        let n = self.len;
+        let nz = self.nonzeros();
         let mut total = self.constant;
-        for i in 0..n {
-            let row = &self.matrix[i * n..(i + 1) * n];
-            let mw: f64 = row.iter().zip(w).map(|(m, v)| m * v).sum();
-            total += w[i] * mw + self.linear[i] * w[i];
+        for &(i, j, m) in &nz.matrix {
+            total += m * w[i as usize] * w[j as usize];
+        }
+        for &(i, g) in &nz.linear {
+            total += g * w[i as usize];
         }
         total
     }
@@ -118,11 +203,13 @@ impl LocalQuadratic {
     /// `out[offset + i] += scale * (grad q)_i`, the gradient written into a full-length vector.
     pub fn add_gradient(&self, x: &[f64], scale: f64, out: &mut [f64]) {
         let w = self.window(x);
-        let n = self.len;
-        for i in 0..n {
-            let row = &self.matrix[i * n..(i + 1) * n];
-            let mw: f64 = row.iter().zip(w).map(|(m, v)| m * v).sum();
-            out[self.offset + i] += scale * (2.0 * mw + self.linear[i]);
+        let nz = self.nonzeros();
+        let out = &mut out[self.offset..self.offset + self.len];
+        for &(i, j, m) in &nz.matrix {
+            out[i as usize] += 2.0 * scale * m * w[j as usize];
+        }
+        for &(i, g) in &nz.linear {
+            out[i as usize] += scale * g;
         }
     }
 
@@ -135,45 +222,37 @@ impl LocalQuadratic {
         row: usize,
     ) {
         let w = self.window(x);
-        let n = self.len;
-        for i in 0..n {
-            let m_row = &self.matrix[i * n..(i + 1) * n];
-            let mw: f64 = m_row.iter().zip(w).map(|(m, v)| m * v).sum();
-            jacobian[(row, self.offset + i)] += scale * (2.0 * mw + self.linear[i]);
+        let nz = self.nonzeros();
+        for &(i, j, m) in &nz.matrix {
+            jacobian[(row, self.offset + i as usize)] += 2.0 * scale * m * w[j as usize];
+        }
+        for &(i, g) in &nz.linear {
+            jacobian[(row, self.offset + i as usize)] += scale * g;
         }
     }
 
     /// `hess += scale * grad q grad q^T` on the window (the Gauss-Newton part of the Hessian
     /// of `q^2 / 2`).
     pub fn add_gradient_outer_product(&self, x: &[f64], scale: f64, hess: &mut DMatrix<f64>) {
-        let w = self.window(x);
-        let n = self.len;
-        let gradient: Vec<f64> = (0..n)
-            .map(|i| {
-                let row = &self.matrix[i * n..(i + 1) * n];
-                2.0 * row.iter().zip(w).map(|(m, v)| m * v).sum::<f64>() + self.linear[i]
-            })
-            .collect();
-        for i in 0..n {
-            if gradient[i] == 0.0 {
-                continue;
+        let active = &self.nonzeros().active;
+        self.with_window_gradient(x, |gradient| {
+            for &i in active {
+                let gi = scale * gradient[i as usize];
+                if gi == 0.0 {
+                    continue;
+                }
+                for &j in active {
+                    hess[(self.offset + i as usize, self.offset + j as usize)] +=
+                        gi * gradient[j as usize];
+                }
             }
-            for j in 0..n {
-                hess[(self.offset + i, self.offset + j)] += scale * gradient[i] * gradient[j];
-            }
-        }
+        });
     }
 
     /// `hess[offset.., offset..] += scale * 2 M`.
     pub fn add_hessian(&self, scale: f64, hess: &mut DMatrix<f64>) {
-        let n = self.len;
-        for i in 0..n {
-            for j in 0..n {
-                let m = self.matrix[i * n + j];
-                if m != 0.0 {
-                    hess[(self.offset + i, self.offset + j)] += 2.0 * scale * m;
-                }
-            }
+        for &(i, j, m) in &self.nonzeros().matrix {
+            hess[(self.offset + i as usize, self.offset + j as usize)] += 2.0 * scale * m;
         }
     }
 }

@@ -222,7 +222,10 @@ fn newton_tangential_step(
     let t = solution.rows(0, n).into_owned();
     let curvature = t.dot(&(hessian * &t));
     let finite = t.iter().all(|v| v.is_finite());
-    let descent = linear.dot(&t) < 0.0 || t.norm() == 0.0;
+    // With positive curvature the solve gives `linear . t = -t^T W t < 0`; at a step too short
+    // to matter (near convergence) the sign is roundoff, and Steihaug would find the same.
+    let negligible = t.norm() <= 1e-9 * (1.0 + radius);
+    let descent = linear.dot(&t) < 0.0 || negligible;
     (finite && descent && curvature > 0.0 && t.norm() <= radius).then_some(t)
 }
 
@@ -259,10 +262,11 @@ fn tangential_step(
         }
         (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a)
     };
+    let curvature_floor = 1e-14 * hessian.amax().max(1e-300);
     for _ in 0..2 * n + 10 {
         let wp = hessian * &p;
         let curvature = p.dot(&wp);
-        if curvature <= 1e-14 * p.norm_squared() * hessian.amax().max(1e-300) {
+        if curvature <= curvature_floor * p.norm_squared() {
             let s = to_boundary(&t, &p);
             return t + p * s;
         }
