@@ -9,6 +9,10 @@ use divan::Bencher;
 use phshape::benchmark::{estimate_only, Case, Sensors};
 use phshape::ReconstructOptions;
 
+/// Counts allocations per solve too (divan prints them beside the times).
+#[global_allocator]
+static ALLOC: divan::AllocProfiler = divan::AllocProfiler::system();
+
 fn main() {
     divan::main();
 }
