@@ -861,3 +861,30 @@ fn the_json_carries_uncertainty_sensor_tests_and_estimated_lengths() {
         "{v}"
     );
 }
+
+#[test]
+fn bench_prints_the_tables_and_the_growth_exponent() {
+    let out = phshape(&["bench", "--budget-ms", "1", "--segments", "3,6"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    for case in [
+        "vision, cold, estimate",
+        "IMU, warm, with tests and posterior",
+        "P23 + IMUs, warm, estimate",
+        "N = 6, warm",
+    ] {
+        assert!(
+            text.contains(&format!("| {case} |")),
+            "{case} missing:\n{text}"
+        );
+    }
+    assert!(!text.contains("not converged"), "{text}");
+    assert_eq!(text.matches("Time ~ N^").count(), 4, "{text}");
+    let bad = phshape(&["bench", "--segments", "0"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--segments"));
+}
