@@ -1,5 +1,6 @@
 //! Which bending energy, and which weight, makes the best noise-aware prior: eq. 13 (an energy
-//! of the coefficients) or `integral |r''|^2` (an energy of the curve), on the public
+//! of the coefficients), `integral |r''|^2` or the elastic `integral kappa^2 ds` (energies of
+//! the curve), on the public
 //! PyElastica shapes with exact data (every sensor mix) and under the paper's noise.
 //!
 //! ```text
@@ -36,6 +37,12 @@ fn main() -> anyhow::Result<()> {
         (Energy::Curve, 0.01),
         (Energy::Curve, 0.1),
         (Energy::Curve, 1.0),
+        (Energy::Elastic, 0.001),
+        (Energy::Elastic, 0.01),
+        (Energy::Elastic, 0.1),
+        (Energy::Elastic, 1.0),
+        (Energy::Elastic, 10.0),
+        (Energy::Elastic, 100.0),
     ];
     println!("| energy | weight | exact data: mean / max RMS mm (failed) | noisy vision median / max | noisy IMU | noisy fusion | noisy P23 + IMUs |");
     println!("|---|---|---|---|---|---|---|");

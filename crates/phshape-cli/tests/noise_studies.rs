@@ -268,3 +268,29 @@ fn extensible_segments_recover_stretched_lengths() {
     assert!(soft_sum < 0.5 * hard_sum);
     assert!(estimated_gap < 0.3 * nominal_gap);
 }
+
+/// The elastic prior `integral kappa^2 ds` (an option, not the default: docs/noise-aware.md)
+/// reconstructs exact vision and fusion data of a planar and a spatial pose.
+#[test]
+fn the_elastic_energy_prior_reconstructs_exact_data() {
+    let options = ReconstructOptions {
+        estimator: Estimator::NoiseAware(phshape::NoiseModel {
+            energy: phshape::Energy::Elastic,
+            energy_weight: 10.0,
+            ..phshape::NoiseModel::default()
+        }),
+        ..ReconstructOptions::default()
+    };
+    for pose in common::elastica_pose_files()
+        .iter()
+        .filter(|p| matches!(p.name.as_deref(), Some("planar_c_pos" | "spatial_helix")))
+    {
+        for (positions, tangents) in [("all", "none"), ("all", "all")] {
+            let m = measurements(pose, &Settings::parse(positions, tangents)).unwrap();
+            let shape = reconstruct(&m, &options).unwrap();
+            assert_eq!(shape.report.status, Status::Converged, "{}", shape.report);
+            let rms = common::rms_mm(pose, &shape.spline);
+            assert!(rms < 2.0, "{positions}/{tangents}: RMS {rms:.2} mm");
+        }
+    }
+}

@@ -6,7 +6,8 @@
 //! coefficients are the scaled ones times `sqrt(unit_mm)`.
 
 use crate::constraints::{
-    bending_energy, curve_energy_terms, displacement_between_knots, knot_direction, segment_length,
+    bending_energy, curve_energy_terms, displacement_between_knots, elastic_energy_nodes,
+    knot_direction, segment_length, ElasticNode,
 };
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
@@ -133,6 +134,10 @@ pub enum Energy {
     /// `integral |r''(t)|^2 dt` over every segment: an energy of the curve
     /// ([`crate::constraints::curve_energy_terms`]).
     Curve,
+    /// The elastic energy `integral kappa^2 ds` of the curve (a rational function of the
+    /// coefficients, by quadrature: [`crate::constraints::elastic_energy_nodes`]), in units
+    /// of the inverse mean segment length.
+    Elastic,
 }
 
 /// One sensor (or nominal segment length) of the noise-aware estimate: what a residual
@@ -244,6 +249,10 @@ pub(crate) struct ReconstructionProblem {
     layout: Layout,
     energy: Vec<LocalQuadratic>,
     energy_weight: f64,
+    /// Quadrature nodes of the elastic energy `integral kappa^2 ds` and their common weight
+    /// ([`Energy::Elastic`]; empty otherwise).
+    elastic: Vec<ElasticNode>,
+    elastic_weight: f64,
     residuals: Vec<Residual>,
     constraints: Vec<LocalQuadratic>,
     kinds: Vec<ConstraintKind>,
@@ -303,6 +312,8 @@ impl ReconstructionProblem {
             layout,
             energy,
             energy_weight: 1.0,
+            elastic: Vec::new(),
+            elastic_weight: 0.0,
             residuals: Vec::new(),
             constraints,
             kinds,
@@ -345,6 +356,14 @@ impl ReconstructionProblem {
         }
         match noise.energy {
             Energy::Coefficients => problem.energy_weight = noise.energy_weight,
+            Energy::Elastic => {
+                // As for the curve energy, a trace of eq. 13 keeps the Hessian regular.
+                problem.energy_weight = 1e-3 * noise.energy_weight;
+                problem.elastic_weight = noise.energy_weight;
+                problem.elastic = (1..=layout.num_segments)
+                    .flat_map(|segment| elastic_energy_nodes(layout, segment))
+                    .collect();
+            }
             Energy::Curve => {
                 // A trace of eq. 13 keeps the Hessian regular along parametrizations the curve
                 // energy cannot see.
@@ -500,6 +519,9 @@ impl ReconstructionProblem {
         for q in &self.energy {
             q.add_hessian(self.energy_weight, hessian);
         }
+        for e in &self.elastic {
+            e.add_hessian(x, self.elastic_weight, hessian);
+        }
         for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient_outer_product(x, r.weight, hessian);
         }
@@ -517,6 +539,7 @@ impl Problem for ReconstructionProblem {
 
     fn objective(&self, x: &[f64]) -> f64 {
         self.energy_weight * self.bending_energy(x)
+            + self.elastic_weight * self.elastic.iter().map(|e| e.value(x)).sum::<f64>()
             + self
                 .residuals
                 .iter()
@@ -529,6 +552,9 @@ impl Problem for ReconstructionProblem {
         gradient.fill(0.0);
         for q in &self.energy {
             q.add_gradient(x, self.energy_weight, gradient);
+        }
+        for e in &self.elastic {
+            e.add_gradient(x, self.elastic_weight, gradient);
         }
         for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient(x, r.weight * r.form.value(x), gradient);
@@ -552,6 +578,9 @@ impl Problem for ReconstructionProblem {
         hessian.fill(0.0);
         for q in &self.energy {
             q.add_hessian(self.energy_weight, hessian);
+        }
+        for e in &self.elastic {
+            e.add_hessian(x, self.elastic_weight, hessian);
         }
         for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient_outer_product(x, r.weight, hessian);
@@ -657,7 +686,11 @@ mod tests {
     #[test]
     fn noise_aware_derivatives_match_finite_differences() {
         for (mode, planar) in [(Mode::Spatial, false), (Mode::Planar, true)] {
-            for sigma_length_mm in [None, Some(2.0)] {
+            for (sigma_length_mm, energy) in [
+                (None, Energy::Curve),
+                (Some(2.0), Energy::Curve),
+                (None, Energy::Elastic),
+            ] {
                 let layout = Layout {
                     mode,
                     num_segments: 3,
@@ -667,7 +700,7 @@ mod tests {
                     sigma_position_mm: 0.5,
                     sigma_tangent_deg: 3.0,
                     energy_weight: 0.7,
-                    energy: Energy::Curve,
+                    energy,
                     sigma_length_mm,
                 };
                 let problem = ReconstructionProblem::map(

@@ -15,39 +15,19 @@
 //! the Hopf form, and with the parametric speed near the segment length it is `l^4` times
 //! `integral kappa^2` plus a penalty on speed variation.
 
-use super::{add_im_product, add_re_product, ComplexLinear, Window};
-use crate::layout::{Component, Layout};
+use super::{add_im_product, add_re_product, Window};
+use crate::layout::Layout;
 use crate::quadratic::LocalQuadratic;
 use crate::quadrature::GaussLegendre;
-use nalgebra::Complex;
-
-fn combine(values: &[ComplexLinear; 3], weights: [f64; 3], window: &Window) -> ComplexLinear {
-    let mut out = window.zero();
-    for (v, w) in values.iter().zip(weights) {
-        out = out.plus(Complex::new(w, 0.0), v);
-    }
-    out
-}
 
 /// The terms of segment `i` (`1..=N`): `(form, weight)` pairs with
 /// `integral_0^1 |r''|^2 dt = sum weight * form(x)^2`.
 pub fn curve_energy_terms(layout: Layout, segment: usize) -> Vec<(LocalQuadratic, f64)> {
     let window = Window::new(layout, segment - 1, 3);
-    let alpha = window.control_values(segment, Component::A);
-    let beta = window.control_values(segment, Component::B);
     let rule = GaussLegendre::new(4);
     let mut terms = Vec::with_capacity(12);
     for (t, w) in rule.nodes_and_weights(0.0, 1.0) {
-        let basis = [(1.0 - t) * (1.0 - t), 2.0 * (1.0 - t) * t, t * t];
-        let derivative = [-2.0 * (1.0 - t), 2.0 * (1.0 - 2.0 * t), 2.0 * t];
-        let (a, da) = (
-            combine(&alpha, basis, &window),
-            combine(&alpha, derivative, &window),
-        );
-        let (b, db) = (
-            combine(&beta, basis, &window),
-            combine(&beta, derivative, &window),
-        );
+        let (a, da, b, db) = window.hopf_values_at(segment, t);
         let mut x = window.zero_form();
         add_re_product(&mut x, 2.0, &da, &a);
         add_re_product(&mut x, -2.0, &db, &b);

@@ -8,12 +8,14 @@
 
 mod curve_energy;
 mod displacement;
+mod elastic_energy;
 mod energy;
 mod length;
 mod tangent;
 
 pub use curve_energy::curve_energy_terms;
 pub use displacement::{displacement_between_knots, segment_displacement};
+pub use elastic_energy::{elastic_energy_nodes, ElasticNode, ELASTIC_NODES};
 pub use energy::bending_energy;
 pub use length::segment_length;
 pub use tangent::{knot_direction, knot_hodograph};
@@ -119,6 +121,31 @@ impl Window {
             mid.clone(),
             mid.scaled(half).plus(half, &next),
         ]
+    }
+
+    /// `(alpha(t), alpha'(t), beta(t), beta'(t))` of segment `i` as functionals of the window.
+    pub fn hopf_values_at(
+        &self,
+        segment: usize,
+        t: f64,
+    ) -> (ComplexLinear, ComplexLinear, ComplexLinear, ComplexLinear) {
+        let combine = |values: &[ComplexLinear; 3], weights: [f64; 3]| {
+            let mut out = self.zero();
+            for (v, w) in values.iter().zip(weights) {
+                out = out.plus(Complex::new(w, 0.0), v);
+            }
+            out
+        };
+        let basis = [(1.0 - t) * (1.0 - t), 2.0 * (1.0 - t) * t, t * t];
+        let derivative = [-2.0 * (1.0 - t), 2.0 * (1.0 - 2.0 * t), 2.0 * t];
+        let alpha = self.control_values(segment, Component::A);
+        let beta = self.control_values(segment, Component::B);
+        (
+            combine(&alpha, basis),
+            combine(&alpha, derivative),
+            combine(&beta, basis),
+            combine(&beta, derivative),
+        )
     }
 }
 
