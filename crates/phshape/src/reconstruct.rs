@@ -695,6 +695,82 @@ fn normal_score(t: f64, dof: usize) -> f64 {
     ((t / d).cbrt() - (1.0 - spread)) / spread.sqrt()
 }
 
+/// The posterior and the sensor tests of a noise-aware fit; with [`OutlierPolicy::Reject`],
+/// the worst faulty sensor leaves the estimate while one fails its test (or the fit has a
+/// loop), and rejected sensors that agree with the rest at the end come back.
+fn test_sensors(
+    mut current: Fit,
+    m: &Measurements,
+    options: &ReconstructOptions,
+    previous: Option<&PhSpline>,
+) -> Result<(Fit, Posterior, Vec<SensorCheck>), Error> {
+    let mut posterior: Posterior;
+    let mut sensors: Vec<SensorCheck>;
+    let significance = options.outliers.significance();
+    let mut rejected: Vec<Sensor> = Vec::new();
+    loop {
+        let (laplace, checks) = posterior_and_checks(&current, m, &rejected, significance);
+        posterior = laplace;
+        sensors = checks;
+        let (OutlierPolicy::Reject { significance }, true) = (
+            options.outliers,
+            current.implausible || sensors.iter().any(|c| c.outlier && !c.rejected),
+        ) else {
+            break;
+        };
+        let testable = sensors
+            .iter()
+            .filter(|c| !matches!(c.sensor, Sensor::Length { .. }))
+            .count();
+        if rejected.len() + 1 > (MAX_REJECTED_SHARE * testable as f64).floor() as usize {
+            break;
+        }
+        match reject_worst(&current, m, options, previous, &rejected, significance)? {
+            Some((sensor, next)) => {
+                rejected.push(sensor);
+                let (iterations, history) = (current.iterations, current.history);
+                current = next;
+                current.iterations += iterations;
+                let mut all = history;
+                all.append(&mut current.history);
+                current.history = all;
+            }
+            None => break,
+        }
+    }
+    // A sensor rejected before the worse one it covered for may agree with the rest
+    // now: it comes back if its prediction test passes and the estimate stays sound.
+    let passing: Vec<Sensor> = sensors
+        .iter()
+        .filter(|c| c.rejected && !c.outlier)
+        .map(|c| c.sensor)
+        .collect();
+    if !passing.is_empty() {
+        let mut problem = current.stage.problem.clone();
+        for &s in &passing {
+            problem.readmit(s);
+        }
+        let stage = solve_stage(problem, &current.stage.x, &options.solver);
+        let still: Vec<Sensor> = rejected
+            .iter()
+            .copied()
+            .filter(|s| !passing.contains(s))
+            .collect();
+        let trial = current.with_stage(stage);
+        let (laplace, checks) = posterior_and_checks(&trial, m, &still, significance);
+        current.iterations += trial.stage.report.iterations;
+        current.history.extend_from_slice(&trial.stage.history);
+        if trial.stage.report.termination == Termination::Converged
+            && !checks.iter().any(|c| c.outlier && !c.rejected)
+        {
+            posterior = laplace;
+            sensors = checks;
+            current.stage = trial.stage;
+        }
+    }
+    Ok((current, posterior, sensors))
+}
+
 fn reconstruct_with_start(
     measurements: &Measurements,
     options: &ReconstructOptions,
@@ -704,74 +780,10 @@ fn reconstruct_with_start(
     let m = measurements;
     let exact = options.estimator == Estimator::Exact;
     let mut current = fit(m, options, previous)?;
-
-    // Sensor tests and the posterior of the noise-aware estimate; with rejection, the worst
-    // faulty sensor leaves the estimate while one fails its test (or the fit has a loop).
-    let mut posterior = None;
-    let mut sensors = Vec::new();
-    let significance = options.outliers.significance();
-    if !exact && (significance.is_some() || options.uncertainty) {
-        let mut rejected: Vec<Sensor> = Vec::new();
-        loop {
-            let (laplace, checks) = posterior_and_checks(&current, m, &rejected, significance);
-            posterior = Some(laplace);
-            sensors = checks;
-            let (OutlierPolicy::Reject { significance }, true) = (
-                options.outliers,
-                current.implausible || sensors.iter().any(|c| c.outlier && !c.rejected),
-            ) else {
-                break;
-            };
-            let testable = sensors
-                .iter()
-                .filter(|c| !matches!(c.sensor, Sensor::Length { .. }))
-                .count();
-            if rejected.len() + 1 > (MAX_REJECTED_SHARE * testable as f64).floor() as usize {
-                break;
-            }
-            match reject_worst(&current, m, options, previous, &rejected, significance)? {
-                Some((sensor, next)) => {
-                    rejected.push(sensor);
-                    let (iterations, history) = (current.iterations, current.history);
-                    current = next;
-                    current.iterations += iterations;
-                    let mut all = history;
-                    all.append(&mut current.history);
-                    current.history = all;
-                }
-                None => break,
-            }
-        }
-        // A sensor rejected before the worse one it covered for may agree with the rest
-        // now: it comes back if its prediction test passes and the estimate stays sound.
-        let passing: Vec<Sensor> = sensors
-            .iter()
-            .filter(|c| c.rejected && !c.outlier)
-            .map(|c| c.sensor)
-            .collect();
-        if !passing.is_empty() {
-            let mut problem = current.stage.problem.clone();
-            for &s in &passing {
-                problem.readmit(s);
-            }
-            let stage = solve_stage(problem, &current.stage.x, &options.solver);
-            let still: Vec<Sensor> = rejected
-                .iter()
-                .copied()
-                .filter(|s| !passing.contains(s))
-                .collect();
-            let trial = current.with_stage(stage);
-            let (laplace, checks) = posterior_and_checks(&trial, m, &still, significance);
-            current.iterations += trial.stage.report.iterations;
-            current.history.extend_from_slice(&trial.stage.history);
-            if trial.stage.report.termination == Termination::Converged
-                && !checks.iter().any(|c| c.outlier && !c.rejected)
-            {
-                posterior = Some(laplace);
-                sensors = checks;
-                current.stage = trial.stage;
-            }
-        }
+    let (mut posterior, mut sensors) = (None, Vec::new());
+    if !exact && (options.outliers.significance().is_some() || options.uncertainty) {
+        let (tested, laplace, checks) = test_sensors(current, m, options, previous)?;
+        (current, posterior, sensors) = (tested, Some(laplace), checks);
     }
     let (layout, unit_mm, implausible) = (current.layout, current.unit_mm, current.implausible);
     let (stage, iterations, history) = (current.stage, current.iterations, current.history);
