@@ -54,7 +54,7 @@ struct EstimateArgs {
     /// Extensible segments: estimate each segment length around its nominal value, with this noise (one standard deviation, mm) instead of holding it exact. The report gives the estimated lengths.
     #[arg(long, value_name = "MM")]
     sigma_length_mm: Option<f64>,
-    /// Extensible segments with a length noise of 1 % of each nominal length (see --sigma-length-mm).
+    /// Extensible segments with a length noise of 1 % of the mean segment length (see --sigma-length-mm).
     #[arg(long, conflicts_with = "sigma_length_mm")]
     extensible: bool,
     /// Take faulty sensors out of the estimate: a sensor whose residual test fails (chi-square against the other sensors, per-sensor false-alarm probability --outlier-significance) is left out and the rest solved again. Without it, faulty sensors are only flagged in the report.
@@ -63,6 +63,9 @@ struct EstimateArgs {
     /// Per-sensor false-alarm probability of the outlier test.
     #[arg(long, value_name = "P", default_value_t = phshape::outliers::DEFAULT_SIGNIFICANCE)]
     outlier_significance: f64,
+    /// The estimate alone, without its posterior and sensor tests: the fastest solve (about half the time at three segments), but no std_mm and no sensors in the output.
+    #[arg(long, conflicts_with = "reject_outliers")]
+    no_uncertainty: bool,
 }
 
 impl EstimateArgs {
@@ -80,6 +83,7 @@ impl EstimateArgs {
             },
             reject_outliers: self.reject_outliers,
             outlier_significance: self.outlier_significance,
+            uncertainty: !self.no_uncertainty,
             ..Settings::select(positions, tangents)
         }
     }

@@ -853,6 +853,21 @@ fn the_json_carries_uncertainty_sensor_tests_and_estimated_lengths() {
         3
     );
 
+    // The estimate alone: the same shape, without the posterior and the tests.
+    let fast = phshape(&["reconstruct", &pose, "--samples", "5", "--no-uncertainty"]);
+    assert!(fast.status.success());
+    let f: Value = serde_json::from_slice(&fast.stdout).unwrap();
+    assert!(f["knots"].get("std_mm").is_none() && f["samples"].get("std_mm").is_none());
+    assert_eq!(f["report"]["sensors"].as_array().unwrap().len(), 0);
+    let base = phshape(&["reconstruct", &pose, "--samples", "5"]);
+    let b: Value = serde_json::from_slice(&base.stdout).unwrap();
+    assert_close(
+        &b["samples"]["position"],
+        &f["samples"]["position"],
+        1e-9,
+        "samples.position",
+    );
+
     let out = phshape(&["reconstruct", &pose, "--sigma-length-mm", "0"]);
     assert_eq!(out.status.code(), Some(2));
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();

@@ -31,6 +31,9 @@ pub struct Settings {
     pub reject_outliers: bool,
     /// Per-sensor false-alarm probability of the outlier test.
     pub outlier_significance: f64,
+    /// The posterior and the sensor tests of the noise-aware estimate (off: the estimate
+    /// alone, fastest, without `std_mm` and `sensors`).
+    pub uncertainty: bool,
 }
 
 /// The length noise of extensible segments.
@@ -57,6 +60,7 @@ impl Settings {
             length_noise: None,
             reject_outliers: false,
             outlier_significance: phshape::outliers::DEFAULT_SIGNIFICANCE,
+            uncertainty: true,
         }
     }
 
@@ -86,12 +90,12 @@ impl Settings {
         Ok(ReconstructOptions {
             mode: self.mode,
             estimator: self.estimator(mean_segment_mm)?,
-            outliers: if self.reject_outliers {
-                OutlierPolicy::Reject { significance: a }
-            } else {
-                OutlierPolicy::Flag { significance: a }
+            outliers: match (self.uncertainty, self.reject_outliers) {
+                (false, _) => OutlierPolicy::Ignore,
+                (true, true) => OutlierPolicy::Reject { significance: a },
+                (true, false) => OutlierPolicy::Flag { significance: a },
             },
-            uncertainty: true,
+            uncertainty: self.uncertainty,
             ..ReconstructOptions::default()
         })
     }
