@@ -214,10 +214,10 @@ impl Default for NoiseModel {
     /// The energy is a Gaussian prior on the coefficients whose one hyperparameter, the
     /// weight, was chosen for noisy data (`docs/noise-aware.md`): under the paper's noise with
     /// matched sigmas, weights of 10-100 lower the median error of vision-only and P23
-    /// estimates by about a fifth against weight 1, and only from weight 3 up does adding a
-    /// marker to the IMUs never raise the mean error (weight 1: a single interior marker on S
-    /// shapes did, by up to 15 %); 1000 over-smooths S shapes, and below 0.1 some solves stop
-    /// converging. The price is bias on exact data: the worst public case goes from 2.8 to
+    /// estimates by about a fifth against weight 1, and at weight 10 adding markers to the
+    /// IMUs never raises the mean error in any occlusion subset (at weight 1 a single interior
+    /// marker on S shapes did, by up to 15 %); 1000 over-smooths S shapes, and below 0.1 some
+    /// solves stop converging. The price is bias on exact data: the worst public case goes from 2.8 to
     /// 3.9 mm RMS.
     fn default() -> Self {
         Self {
