@@ -899,6 +899,10 @@ fn bench_prints_the_tables_and_the_growth_exponent() {
     }
     assert!(!text.contains("not converged"), "{text}");
     assert_eq!(text.matches("Time ~ N^").count(), 4, "{text}");
+    assert!(
+        text.contains("## Robustness study throughput") && text.contains("| IMU |"),
+        "{text}"
+    );
     let bad = phshape(&["bench", "--segments", "0"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--segments"));

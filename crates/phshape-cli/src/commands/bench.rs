@@ -2,7 +2,8 @@
 //! a harness: median and 90th-percentile time per solve, iterations, and the growth with the
 //! number of segments (the cases of [`phshape::benchmark`], shared with `cargo bench`).
 
-use phshape::benchmark::{estimate_only, growth_exponent, time_case, Case, Sensors, Timing};
+use phshape::benchmark::{estimate_only, growth_exponent, rod, time_case, Case, Sensors, Timing};
+use phshape::study::{robustness_study, RobustnessConfig};
 use phshape::ReconstructOptions;
 use std::fmt::Write;
 use std::time::Duration;
@@ -111,6 +112,28 @@ pub fn run(settings: &BenchSettings, mut progress: impl FnMut(&str)) -> anyhow::
                 );
             }
         }
+    }
+    let _ = writeln!(
+        out,
+        "\n## Robustness study throughput (N = 3, 100 samples, +-3 mm / 5 deg uniform noise, default options, all threads)\n\n| sensors | wall time ms | samples per second |\n|---|---|---|"
+    );
+    for sensors in [Sensors::Vision, Sensors::Imu] {
+        progress(&format!("robustness study, {}", sensors.name()));
+        let clean = rod(3, sensors, 1.0)?;
+        let config = RobustnessConfig {
+            figure_points: 0,
+            ..RobustnessConfig::default()
+        };
+        let started = std::time::Instant::now();
+        let run = robustness_study(&clean, None, &config)?;
+        let seconds = started.elapsed().as_secs_f64();
+        let _ = writeln!(
+            out,
+            "| {} | {:.1} | {:.0} |",
+            sensors.name(),
+            1e3 * seconds,
+            run.trials.len() as f64 / seconds
+        );
     }
     Ok(out)
 }
