@@ -63,7 +63,7 @@ struct EstimateArgs {
     /// Per-sensor false-alarm probability of the outlier test.
     #[arg(long, value_name = "P", default_value_t = phshape::outliers::DEFAULT_SIGNIFICANCE)]
     outlier_significance: f64,
-    /// The estimate alone, without its posterior and sensor tests: the fastest solve (about half the time at three segments), but no std_mm and no sensors in the output.
+    /// The estimate alone, without its posterior and sensor tests: the fastest solve (40-67 % less time at three segments: phshape bench, phshape track), but no std_mm and no sensors in the output.
     #[arg(long, conflicts_with = "reject_outliers")]
     no_uncertainty: bool,
 }

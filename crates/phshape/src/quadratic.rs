@@ -96,6 +96,12 @@ impl LocalQuadratic {
         }
     }
 
+    /// The gradient on the window at `x` (`2 M w + g`, window-local indices) into `out`
+    /// (window length).
+    pub(crate) fn window_gradient_at(&self, x: &[f64], out: &mut [f64]) {
+        self.window_gradient(self.window(x), out);
+    }
+
     /// Calls `f` with the window gradient, from a stack buffer for short windows.
     fn with_window_gradient<R>(&self, x: &[f64], f: impl FnOnce(&[f64]) -> R) -> R {
         let w = self.window(x);

@@ -59,6 +59,9 @@ pub fn elastic_energy_nodes(layout: Layout, segment: usize) -> Vec<ElasticNode> 
         .collect()
 }
 
+/// Unknowns of a segment's window: three coefficient pairs of at most four reals.
+const WINDOW: usize = 12;
+
 /// Smallest speed the energy is evaluated at (a cusp has `sigma = 0` and infinite energy).
 const SPEED_FLOOR: f64 = 1e-12;
 
@@ -131,18 +134,19 @@ impl ElasticNode {
     pub fn add_hessian(&self, x: &[f64], scale: f64, hess: &mut DMatrix<f64>) {
         let (_, gradient, second) = integrand(&self.inputs(x));
         let s = scale * self.weight;
-        // The forms' gradients on the shared window.
+        // The forms' gradients on the shared window (three coefficient pairs), on the stack.
         let (offset, len) = (self.forms[0].offset(), self.forms[0].len());
-        let mut grads = DMatrix::<f64>::zeros(len, 7);
-        let mut column = vec![0.0; x.len()];
+        debug_assert!(len <= WINDOW);
+        let mut grads = SMatrix::<f64, WINDOW, 7>::zeros();
+        let mut column = [0.0; WINDOW];
         for (j, form) in self.forms.iter().enumerate() {
-            column[offset..offset + len].fill(0.0);
-            form.add_gradient(x, 1.0, &mut column);
+            form.window_gradient_at(x, &mut column[..len]);
             grads
                 .column_mut(j)
-                .copy_from_slice(&column[offset..offset + len]);
+                .rows_mut(0, len)
+                .copy_from_slice(&column[..len]);
         }
-        let outer = &grads * second * grads.transpose();
+        let outer = grads * second * grads.transpose();
         for r in 0..len {
             for c in 0..len {
                 hess[(offset + r, offset + c)] += s * outer[(r, c)];
