@@ -12,8 +12,9 @@ use crate::constraints::{
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
 use crate::quadratic::LocalQuadratic;
-use crate::solver::Problem;
+use crate::solver::{Chain, Hessian, Problem, RowWindows, SymmetricBand};
 use nalgebra::DMatrix;
+use std::cell::RefCell;
 
 /// What one scalar constraint of the problem stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -241,6 +242,185 @@ struct Residual {
     active: bool,
 }
 
+/// Appends `r`'s whitened value and gradient (as the next row of `jacobian`) to `out`.
+fn push_whitened(
+    r: &Residual,
+    x: &[f64],
+    jacobian: &mut DMatrix<f64>,
+    out: &mut Vec<(Sensor, f64)>,
+) {
+    let i = out.len();
+    let scale = r.weight.sqrt();
+    let mut row = vec![0.0; x.len()];
+    r.form.add_gradient(x, scale, &mut row);
+    for (c, g) in row.iter().enumerate() {
+        jacobian[(i, c)] = *g;
+    }
+    out.push((r.sensor.expect("a sensor's residual"), scale * r.form.value(x)));
+}
+
+/// The camera markers of the noise-aware estimate, as a chain.
+///
+/// The residual of the marker at knot `k_j` is `p_{k_j}(x) - t_j`, the sum of the segment
+/// displacements before it: a form on every earlier coefficient, whose Gauss-Newton term
+/// would fill the Hessian. It is written instead through the *links* `g_l(x)`, the
+/// displacement between consecutive active markers (local forms): `r_j = sum_{l <= j} g_l -
+/// t_j`, so that value, gradient (by a suffix sum of the weighted residuals) and Hessian
+/// (band plus [`Chain`]) cost `O(N)`.
+#[derive(Clone)]
+struct Markers {
+    layout: Layout,
+    /// Seen knots past the anchor, in order.
+    knots: Vec<usize>,
+    /// Their positions relative to the anchor, scaled.
+    targets: Vec<[f64; 3]>,
+    active: Vec<bool>,
+    /// `(unit / sigma)^2`, every coordinate.
+    weight: f64,
+    /// Coordinates per marker: 2 planar, 3 spatial.
+    axes: usize,
+    /// Per active marker: its index in `knots` and the displacement forms from the previous
+    /// active marker's knot (or the curve's start).
+    links: Vec<(usize, [LocalQuadratic; 3])>,
+    /// The residuals per link and coordinate, then their weighted suffix sums.
+    scratch: RefCell<Vec<f64>>,
+}
+
+impl Markers {
+    fn new(layout: Layout, knots: Vec<usize>, targets: Vec<[f64; 3]>, weight: f64) -> Self {
+        let axes = match layout.mode {
+            Mode::Planar => 2,
+            Mode::Spatial => 3,
+        };
+        let mut markers = Self {
+            layout,
+            active: vec![true; knots.len()],
+            knots,
+            targets,
+            weight,
+            axes,
+            links: Vec::new(),
+            scratch: RefCell::new(Vec::new()),
+        };
+        markers.relink();
+        markers
+    }
+
+    fn empty(layout: Layout) -> Self {
+        Self::new(layout, Vec::new(), Vec::new(), 0.0)
+    }
+
+    /// Rebuilds the links over the active markers (after a rejection or readmission).
+    fn relink(&mut self) {
+        let templates = Templates::of(self.layout);
+        let mut from = 0;
+        self.links.clear();
+        for (j, &k) in self.knots.iter().enumerate() {
+            if self.active[j] {
+                self.links
+                    .push((j, templates.displacement(self.layout, from, k)));
+                from = k;
+            }
+        }
+        self.scratch.borrow_mut().resize(self.links.len() * 3, 0.0);
+    }
+
+    /// Scalar residual rows in the chain.
+    fn num_rows(&self) -> usize {
+        self.links.len() * self.axes
+    }
+
+    /// The residuals at `x` into `r` (row `axes * l + a`); returns `sum |r|^2`.
+    fn residuals(&self, x: &[f64], r: &mut [f64]) -> f64 {
+        let a = self.axes;
+        let mut position = [0.0; 3];
+        let mut total = 0.0;
+        for (l, (j, forms)) in self.links.iter().enumerate() {
+            for axis in 0..a {
+                position[axis] += forms[axis].value(x);
+                let residual = position[axis] - self.targets[*j][axis];
+                r[a * l + axis] = residual;
+                total += residual * residual;
+            }
+        }
+        total
+    }
+
+    /// The weighted suffix sums `s_l = w sum_{j >= l} r_j` at `x` into `r`: the scale of each
+    /// link's gradient in the objective's gradient.
+    fn suffix_sums(&self, x: &[f64], r: &mut [f64]) {
+        self.residuals(x, r);
+        let a = self.axes;
+        let rows = self.num_rows();
+        for i in (0..rows).rev() {
+            r[i] *= self.weight;
+            if i + a < rows {
+                r[i] += r[i + a];
+            }
+        }
+    }
+
+    /// `sum_j w |r_j|^2 / 2`.
+    fn objective(&self, x: &[f64]) -> f64 {
+        let mut r = self.scratch.borrow_mut();
+        0.5 * self.weight * self.residuals(x, &mut r)
+    }
+
+    fn add_gradient(&self, x: &[f64], gradient: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        self.suffix_sums(x, &mut s);
+        for (l, (_, forms)) in self.links.iter().enumerate() {
+            for axis in 0..self.axes {
+                forms[axis].add_gradient(x, s[self.axes * l + axis], gradient);
+            }
+        }
+    }
+
+    /// The links' curvature `sum_l s_l hess g_l` into the band and, unless `gauss_newton`
+    /// only wants that, the chain's rows and weights.
+    fn add_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
+        if curvature {
+            let mut s = self.scratch.borrow_mut();
+            self.suffix_sums(x, &mut s);
+            for (l, (_, forms)) in self.links.iter().enumerate() {
+                for axis in 0..self.axes {
+                    forms[axis].add_hessian(s[self.axes * l + axis], &mut hessian.band);
+                }
+            }
+        }
+        let chain = &mut hessian.chain;
+        chain.weights_mut().fill(self.weight);
+        let rows = chain.rows_mut();
+        for (l, (_, forms)) in self.links.iter().enumerate() {
+            for axis in 0..self.axes {
+                let row = self.axes * l + axis;
+                let (start, window) = rows.window_mut(row);
+                window.fill(0.0);
+                forms[axis].add_gradient_to_window(x, 1.0, start, window);
+            }
+        }
+    }
+
+    /// The chain's shape: one row per link and coordinate, on the link's window.
+    fn chain_pattern(&self, n: usize) -> Chain {
+        let windows = self
+            .links
+            .iter()
+            .flat_map(|(_, forms)| {
+                forms[..self.axes]
+                    .iter()
+                    .map(|f| (f.offset(), f.len()))
+            })
+            .collect();
+        Chain::new(n, windows, self.axes)
+    }
+
+    /// Widest link window.
+    fn max_window(&self) -> usize {
+        self.links.iter().map(|(_, f)| f[0].len()).max().unwrap_or(0)
+    }
+}
+
 /// The reconstruction problem: the exact-constraint problem of method section 2 (corrected
 /// as in section 3), or the noise-aware one of section 3.3 with the lengths hard and the
 /// measurements as whitened residuals.
@@ -254,6 +434,7 @@ pub(crate) struct ReconstructionProblem {
     elastic: Vec<ElasticNode>,
     elastic_weight: f64,
     residuals: Vec<Residual>,
+    markers: Markers,
     constraints: Vec<LocalQuadratic>,
     kinds: Vec<ConstraintKind>,
 }
@@ -315,6 +496,7 @@ impl ReconstructionProblem {
             elastic: Vec::new(),
             elastic_weight: 0.0,
             residuals: Vec::new(),
+            markers: Markers::empty(layout),
             constraints,
             kinds,
         }
@@ -387,20 +569,15 @@ impl ReconstructionProblem {
         if selection.positions {
             let position_weight = (unit_mm / noise.sigma_position_mm).powi(2);
             let anchor = measurements.base_position_mm();
-            let templates = Templates::of(layout);
-            for k in measurements.seen_knots().filter(|&k| k > 0) {
-                let target = (measurements.position_mm(k).expect("seen") - anchor) / unit_mm;
-                let forms = templates.displacement(layout, 0, k);
-                for (axis, mut form) in forms.into_iter().enumerate().take(axes) {
-                    form.add_constant(-target[axis]);
-                    problem.residuals.push(Residual {
-                        form,
-                        weight: position_weight,
-                        sensor: Some(Sensor::Marker { knot: k }),
-                        active: true,
-                    });
-                }
-            }
+            let knots: Vec<usize> = measurements.seen_knots().filter(|&k| k > 0).collect();
+            let targets = knots
+                .iter()
+                .map(|&k| {
+                    let t = (measurements.position_mm(k).expect("seen") - anchor) / unit_mm;
+                    [t.x, t.y, if axes == 3 { t.z } else { 0.0 }]
+                })
+                .collect();
+            problem.markers = Markers::new(layout, knots, targets, position_weight);
         }
         if selection.tangents {
             let half_sigma = 0.5 * noise.sigma_tangent_deg.to_radians();
@@ -449,82 +626,156 @@ impl ReconstructionProblem {
         self.layout
     }
 
-    /// Each sensor with residuals in the objective, in order, and its number of scalar
-    /// residuals.
+    /// Each sensor with residuals in the objective, in order (lengths, markers, IMUs), and
+    /// its number of scalar residuals.
     pub fn sensor_dimensions(&self) -> Vec<(Sensor, usize)> {
         let mut out: Vec<(Sensor, usize)> = Vec::new();
-        for s in self.residuals.iter().filter_map(|r| r.sensor) {
-            match out.last_mut() {
-                Some((last, d)) if *last == s => *d += 1,
-                _ => out.push((s, 1)),
+        let mut push = |s: Sensor| match out.last_mut() {
+            Some((last, d)) if *last == s => *d += 1,
+            _ => out.push((s, 1)),
+        };
+        let sensors = |kind: &'static str| {
+            self.residuals
+                .iter()
+                .filter_map(|r| r.sensor)
+                .filter(move |s| s.kind() == kind)
+        };
+        sensors("length").for_each(&mut push);
+        for &knot in &self.markers.knots {
+            for _ in 0..self.markers.axes {
+                push(Sensor::Marker { knot });
             }
         }
+        sensors("imu").for_each(&mut push);
         out
     }
 
     /// Takes `sensor`'s residuals out of the objective (an outlier); `false` if it has none.
     pub fn reject(&mut self, sensor: Sensor) -> bool {
+        self.set_active(sensor, false)
+    }
+
+    /// Puts a rejected `sensor` back into the objective.
+    pub fn readmit(&mut self, sensor: Sensor) {
+        self.set_active(sensor, true);
+    }
+
+    fn set_active(&mut self, sensor: Sensor, active: bool) -> bool {
+        if let Sensor::Marker { knot } = sensor {
+            let Some(j) = self.markers.knots.iter().position(|&k| k == knot) else {
+                return false;
+            };
+            if self.markers.active[j] != active {
+                self.markers.active[j] = active;
+                self.markers.relink();
+            }
+            return true;
+        }
         let mut found = false;
         for r in self
             .residuals
             .iter_mut()
             .filter(|r| r.sensor == Some(sensor))
         {
-            r.active = false;
+            r.active = active;
             found = true;
         }
         found
     }
 
-    /// Puts a rejected `sensor` back into the objective.
-    pub fn readmit(&mut self, sensor: Sensor) {
-        for r in self
-            .residuals
-            .iter_mut()
-            .filter(|r| r.sensor == Some(sensor))
-        {
-            r.active = true;
-        }
-    }
-
-    /// The whitened sensor residuals at `x`, rejected ones included: for each scalar
-    /// residual its sensor, its value `sqrt(w) q(x)` (unit variance under the noise model)
-    /// and its gradient as row `i` of `jacobian` (resized to `rows x n`).
+    /// The whitened sensor residuals at `x`, rejected ones included, in the order of
+    /// [`Self::sensor_dimensions`]: for each scalar residual its sensor, its value
+    /// `sqrt(w) q(x)` (unit variance under the noise model) and its gradient as row `i` of
+    /// `jacobian` (resized to `rows x n`).
     pub fn whitened_sensor_residuals(
         &self,
         x: &[f64],
         jacobian: &mut DMatrix<f64>,
     ) -> Vec<(Sensor, f64)> {
-        let rows: Vec<&Residual> = self
-            .residuals
-            .iter()
-            .filter(|r| r.sensor.is_some())
-            .collect();
-        *jacobian = DMatrix::zeros(rows.len(), self.num_variables());
-        rows.iter()
-            .enumerate()
-            .map(|(i, r)| {
-                let scale = r.weight.sqrt();
-                r.form.add_gradient_to_row(x, scale, jacobian, i);
-                (r.sensor.expect("filtered"), scale * r.form.value(x))
-            })
-            .collect()
+        let n = self.num_variables();
+        let of_kind = |kind: &'static str| {
+            self.residuals
+                .iter()
+                .filter(move |r| r.sensor.is_some_and(|s| s.kind() == kind))
+        };
+        let rows = of_kind("length").count()
+            + self.markers.knots.len() * self.markers.axes
+            + of_kind("imu").count();
+        *jacobian = DMatrix::zeros(rows, n);
+        let mut out = Vec::with_capacity(rows);
+        for r in of_kind("length") {
+            push_whitened(r, x, jacobian, &mut out);
+        }
+        // Markers (all, rejected ones too): prefix sums of the segment displacements.
+        let markers = &self.markers;
+        if !markers.knots.is_empty() {
+            let templates = Templates::of(self.layout);
+            let scale = markers.weight.sqrt();
+            let mut position = [0.0; 3];
+            let mut gradient = vec![vec![0.0; n]; markers.axes];
+            let mut segment = 0;
+            for (j, &knot) in markers.knots.iter().enumerate() {
+                while segment < knot {
+                    for axis in 0..markers.axes {
+                        let form = &templates.displacements[segment][axis];
+                        position[axis] += form.value(x);
+                        form.add_gradient(x, 1.0, &mut gradient[axis]);
+                    }
+                    segment += 1;
+                }
+                for axis in 0..markers.axes {
+                    let i = out.len();
+                    for (c, g) in gradient[axis].iter().enumerate() {
+                        jacobian[(i, c)] = scale * g;
+                    }
+                    let value = scale * (position[axis] - markers.targets[j][axis]);
+                    out.push((Sensor::Marker { knot }, value));
+                }
+            }
+        }
+        for r in of_kind("imu") {
+            push_whitened(r, x, jacobian, &mut out);
+        }
+        out
+    }
+
+    /// The local terms of the objective's Hessian into `hessian`'s band: the prior and the
+    /// active residuals' Gauss-Newton terms, with their curvature `w q hess q` when
+    /// `curvature`; and the markers' chain.
+    fn add_objective_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
+        for q in &self.energy {
+            q.add_hessian(self.energy_weight, &mut hessian.band);
+        }
+        for e in &self.elastic {
+            e.add_hessian(x, self.elastic_weight, &mut hessian.band);
+        }
+        for r in self.residuals.iter().filter(|r| r.active) {
+            r.form
+                .add_gradient_outer_product(x, r.weight, &mut hessian.band);
+            if curvature {
+                r.form
+                    .add_hessian(r.weight * r.form.value(x), &mut hessian.band);
+            }
+        }
+        self.markers.add_hessian(x, hessian, curvature);
     }
 
     /// The Gauss-Newton Hessian of the objective at `x`: the prior's Hessian and the active
     /// sensors' `sum w grad q grad q^T` (the information of the data), without the residual
     /// curvature terms `w q hess q`. Positive semidefinite everywhere.
-    pub fn gauss_newton_hessian(&self, x: &[f64], hessian: &mut DMatrix<f64>) {
-        hessian.fill(0.0);
-        for q in &self.energy {
-            q.add_hessian(self.energy_weight, hessian);
-        }
-        for e in &self.elastic {
-            e.add_hessian(x, self.elastic_weight, hessian);
-        }
-        for r in self.residuals.iter().filter(|r| r.active) {
-            r.form.add_gradient_outer_product(x, r.weight, hessian);
-        }
+    pub fn gauss_newton_hessian(&self, x: &[f64], hessian: &mut Hessian) {
+        hessian.clear();
+        self.add_objective_hessian(x, hessian, false);
+    }
+}
+
+impl ReconstructionProblem {
+    /// Every local form whose curvature or outer product enters the Hessian band.
+    fn band_forms(&self) -> impl Iterator<Item = &LocalQuadratic> {
+        self.energy
+            .iter()
+            .chain(self.residuals.iter().map(|r| &r.form))
+            .chain(&self.constraints)
     }
 }
 
@@ -546,6 +797,7 @@ impl Problem for ReconstructionProblem {
                 .filter(|r| r.active)
                 .map(|r| 0.5 * r.weight * r.form.value(x).powi(2))
                 .sum::<f64>()
+            + self.markers.objective(x)
     }
 
     fn objective_gradient(&self, x: &[f64], gradient: &mut [f64]) {
@@ -559,6 +811,7 @@ impl Problem for ReconstructionProblem {
         for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient(x, r.weight * r.form.value(x), gradient);
         }
+        self.markers.add_gradient(x, gradient);
     }
 
     fn constraints(&self, x: &[f64], values: &mut [f64]) {
@@ -567,28 +820,47 @@ impl Problem for ReconstructionProblem {
         }
     }
 
-    fn constraint_jacobian(&self, x: &[f64], jacobian: &mut DMatrix<f64>) {
-        jacobian.fill(0.0);
+    fn jacobian_pattern(&self) -> RowWindows {
+        let n = self.num_variables();
+        RowWindows::new(n, self.constraints.iter().map(|q| (q.offset(), q.len())))
+    }
+
+    fn constraint_jacobian(&self, x: &[f64], jacobian: &mut RowWindows) {
         for (row, q) in self.constraints.iter().enumerate() {
-            q.add_gradient_to_row(x, 1.0, jacobian, row);
+            let (start, window) = jacobian.window_mut(row);
+            window.fill(0.0);
+            q.add_gradient_to_window(x, 1.0, start, window);
         }
     }
 
-    fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut DMatrix<f64>) {
-        hessian.fill(0.0);
-        for q in &self.energy {
-            q.add_hessian(self.energy_weight, hessian);
+    fn hessian_bandwidth(&self) -> usize {
+        self.band_forms()
+            .map(LocalQuadratic::len)
+            .chain(self.elastic.iter().map(ElasticNode::window_len))
+            .chain([self.markers.max_window()])
+            .max()
+            .unwrap_or(1)
+            .saturating_sub(1)
+    }
+
+    fn num_chain_rows(&self) -> usize {
+        self.markers.num_rows()
+    }
+
+    fn hessian_pattern(&self) -> Hessian {
+        let n = self.num_variables();
+        Hessian {
+            band: SymmetricBand::zeros(n, self.hessian_bandwidth()),
+            chain: self.markers.chain_pattern(n),
         }
-        for e in &self.elastic {
-            e.add_hessian(x, self.elastic_weight, hessian);
-        }
-        for r in self.residuals.iter().filter(|r| r.active) {
-            r.form.add_gradient_outer_product(x, r.weight, hessian);
-            r.form.add_hessian(r.weight * r.form.value(x), hessian);
-        }
+    }
+
+    fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
+        hessian.clear();
+        self.add_objective_hessian(x, hessian, true);
         for (q, &lambda) in self.constraints.iter().zip(multipliers) {
             if lambda != 0.0 {
-                q.add_hessian(lambda, hessian);
+                q.add_hessian(lambda, &mut hessian.band);
             }
         }
     }
@@ -600,13 +872,17 @@ impl Problem for ReconstructionProblem {
         }
     }
 
+    fn gauge_pattern(&self) -> RowWindows {
+        let n = self.num_variables();
+        RowWindows::new(n, (0..self.num_gauge_rows()).map(|_| (0, 4)))
+    }
+
     /// The gauge `(a_k, b_k) -> e^{i phi} (a_k, b_k)` (method section 3.2): the step is kept
     /// orthogonal to the orbit direction `i (a_j, b_j)` of the largest coefficient pair `j`.
-    fn gauge_rows(&self, x: &[f64], rows: &mut DMatrix<f64>) {
+    fn gauge_rows(&self, x: &[f64], rows: &mut RowWindows) {
         if self.layout.mode == Mode::Planar {
             return;
         }
-        rows.fill(0.0);
         let block = (0..self.layout.num_coefficients())
             .max_by(|&i, &j| {
                 let size = |k: usize| x[4 * k..4 * k + 4].iter().map(|v| v * v).sum::<f64>();
@@ -614,10 +890,10 @@ impl Problem for ReconstructionProblem {
             })
             .expect("at least three coefficients");
         let v = &x[4 * block..4 * block + 4];
-        let orbit = [-v[1], v[0], -v[3], v[2]];
-        for (i, o) in orbit.iter().enumerate() {
-            rows[(0, 4 * block + i)] = *o;
-        }
+        rows.set_start(0, 4 * block);
+        rows.window_mut(0)
+            .1
+            .copy_from_slice(&[-v[1], v[0], -v[3], v[2]]);
     }
 }
 
@@ -776,8 +1052,9 @@ mod tests {
             }
         }
         // The gauge row is not orthogonal to the orbit.
-        let mut rows = DMatrix::zeros(1, problem.num_variables());
+        let mut rows = problem.gauge_pattern();
         problem.gauge_rows(&x, &mut rows);
+        let rows = rows.to_dense();
         let orbit: Vec<f64> = (0..layout.num_coefficients())
             .flat_map(|k| {
                 let (a, b) = layout.coefficient(&x, k);

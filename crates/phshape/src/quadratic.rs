@@ -6,6 +6,7 @@
 //! three consecutive coefficient pairs (or the run of segments between two seen knots), so
 //! windows are short and the assembled Jacobians and Hessians are banded.
 
+use crate::solver::SymmetricSink;
 use nalgebra::DMatrix;
 use std::sync::OnceLock;
 
@@ -237,9 +238,29 @@ impl LocalQuadratic {
         }
     }
 
+    /// `row[offset - start + i] += scale * (grad q)_i`: the gradient into a row window that
+    /// begins at column `start` and contains this form's window.
+    pub fn add_gradient_to_window(&self, x: &[f64], scale: f64, start: usize, row: &mut [f64]) {
+        debug_assert!(self.offset >= start && self.offset + self.len <= start + row.len());
+        let w = self.window(x);
+        let nz = self.nonzeros();
+        let row = &mut row[self.offset - start..];
+        for &(i, j, m) in &nz.matrix {
+            row[i as usize] += 2.0 * scale * m * w[j as usize];
+        }
+        for &(i, g) in &nz.linear {
+            row[i as usize] += scale * g;
+        }
+    }
+
     /// `hess += scale * grad q grad q^T` on the window (the Gauss-Newton part of the Hessian
     /// of `q^2 / 2`).
-    pub fn add_gradient_outer_product(&self, x: &[f64], scale: f64, hess: &mut DMatrix<f64>) {
+    pub fn add_gradient_outer_product(
+        &self,
+        x: &[f64],
+        scale: f64,
+        hess: &mut impl SymmetricSink,
+    ) {
         let active = &self.nonzeros().active;
         self.with_window_gradient(x, |gradient| {
             for &i in active {
@@ -248,17 +269,24 @@ impl LocalQuadratic {
                     continue;
                 }
                 for &j in active {
-                    hess[(self.offset + i as usize, self.offset + j as usize)] +=
-                        gi * gradient[j as usize];
+                    hess.add_entry(
+                        self.offset + i as usize,
+                        self.offset + j as usize,
+                        gi * gradient[j as usize],
+                    );
                 }
             }
         });
     }
 
     /// `hess[offset.., offset..] += scale * 2 M`.
-    pub fn add_hessian(&self, scale: f64, hess: &mut DMatrix<f64>) {
+    pub fn add_hessian(&self, scale: f64, hess: &mut impl SymmetricSink) {
         for &(i, j, m) in &self.nonzeros().matrix {
-            hess[(self.offset + i as usize, self.offset + j as usize)] += 2.0 * scale * m;
+            hess.add_entry(
+                self.offset + i as usize,
+                self.offset + j as usize,
+                2.0 * scale * m,
+            );
         }
     }
 }

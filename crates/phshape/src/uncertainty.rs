@@ -95,21 +95,23 @@ impl Posterior {
             problem.num_constraints(),
             problem.num_gauge_rows(),
         );
-        let mut jacobian = DMatrix::zeros(m, n);
+        let mut jacobian = problem.jacobian_pattern();
         problem.constraint_jacobian(x, &mut jacobian);
-        let mut gauge = DMatrix::zeros(g, n);
+        let mut gauge = problem.gauge_pattern();
         problem.gauge_rows(x, &mut gauge);
         let mut a = DMatrix::zeros(m + g, n);
-        a.view_mut((0, 0), (m, n)).copy_from(&jacobian);
-        a.view_mut((m, 0), (g, n)).copy_from(&gauge);
+        a.view_mut((0, 0), (m, n)).copy_from(&jacobian.to_dense());
+        a.view_mut((m, 0), (g, n)).copy_from(&gauge.to_dense());
         let z = null_space_basis(&a);
         // The exact Hessian of the Lagrangian is the curvature of the log posterior on the
         // constraint manifold; at a saddle or an unconverged iterate it may be indefinite
         // there, and the Gauss-Newton information (always semidefinite) stands in.
-        let mut hessian = DMatrix::zeros(n, n);
-        problem.lagrangian_hessian(x, multipliers, &mut hessian);
+        let mut structured = problem.hessian_pattern();
+        problem.lagrangian_hessian(x, multipliers, &mut structured);
+        let mut hessian = structured.to_dense();
         if !positive_definite_on(&hessian, &z) {
-            problem.gauss_newton_hessian(x, &mut hessian);
+            problem.gauss_newton_hessian(x, &mut structured);
+            hessian = structured.to_dense();
         }
         Self {
             layout: problem.layout(),

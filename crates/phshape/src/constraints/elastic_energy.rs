@@ -18,7 +18,8 @@ use super::{add_im_product, add_re_product, Window};
 use crate::layout::Layout;
 use crate::quadratic::LocalQuadratic;
 use crate::quadrature::GaussLegendre;
-use nalgebra::{DMatrix, SMatrix, SVector};
+use crate::solver::SymmetricSink;
+use nalgebra::{SMatrix, SVector};
 
 /// Quadrature nodes per segment.
 pub const ELASTIC_NODES: usize = 8;
@@ -117,6 +118,11 @@ impl ElasticNode {
         SVector::from_fn(|j, _| self.forms[j].value(x))
     }
 
+    /// Length of the window of unknowns the node reads.
+    pub fn window_len(&self) -> usize {
+        self.forms[0].len()
+    }
+
     /// `weight * F` at `x`.
     pub fn value(&self, x: &[f64]) -> f64 {
         self.weight * integrand(&self.inputs(x)).0
@@ -131,7 +137,7 @@ impl ElasticNode {
     }
 
     /// `hess += scale * hess`.
-    pub fn add_hessian(&self, x: &[f64], scale: f64, hess: &mut DMatrix<f64>) {
+    pub fn add_hessian(&self, x: &[f64], scale: f64, hess: &mut impl SymmetricSink) {
         let (_, gradient, second) = integrand(&self.inputs(x));
         let s = scale * self.weight;
         // The forms' gradients on the shared window (three coefficient pairs), on the stack.
@@ -149,7 +155,7 @@ impl ElasticNode {
         let outer = grads * second * grads.transpose();
         for r in 0..len {
             for c in 0..len {
-                hess[(offset + r, offset + c)] += s * outer[(r, c)];
+                hess.add_entry(offset + r, offset + c, s * outer[(r, c)]);
             }
         }
         for (form, g) in self.forms.iter().zip(gradient.iter()) {
@@ -203,7 +209,7 @@ mod tests {
                 g
             };
             let g = gradient_at(&x);
-            let mut h = DMatrix::zeros(dim, dim);
+            let mut h = nalgebra::DMatrix::zeros(dim, dim);
             for node in &nodes {
                 node.add_hessian(&x, 1.0, &mut h);
             }

@@ -2,7 +2,7 @@
 //! so that every problem implementation can be tested the same way.
 
 use super::Problem;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 /// Largest relative disagreement between analytic derivatives and central differences.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -46,17 +46,19 @@ pub fn check_derivatives<P: Problem>(
     assert_eq!(lambda.len(), m, "lambda has the wrong length");
     let mut gradient = vec![0.0; n];
     problem.objective_gradient(x, &mut gradient);
-    let mut jacobian = DMatrix::zeros(m, n);
-    problem.constraint_jacobian(x, &mut jacobian);
-    let mut hessian = DMatrix::zeros(n, n);
-    problem.lagrangian_hessian(x, lambda, &mut hessian);
+    let mut windows = problem.jacobian_pattern();
+    problem.constraint_jacobian(x, &mut windows);
+    let jacobian = windows.to_dense();
+    let mut structured = problem.hessian_pattern();
+    problem.lagrangian_hessian(x, lambda, &mut structured);
+    let hessian = structured.to_dense();
     let lambda = DVector::from_column_slice(lambda);
     let lagrangian_gradient = |x: &[f64]| {
         let mut g = vec![0.0; n];
         problem.objective_gradient(x, &mut g);
-        let mut j = DMatrix::zeros(m, n);
+        let mut j = problem.jacobian_pattern();
         problem.constraint_jacobian(x, &mut j);
-        DVector::from_vec(g) + j.tr_mul(&lambda)
+        DVector::from_vec(g) + j.to_dense().tr_mul(&lambda)
     };
     let mut check = DerivativeCheck {
         gradient_error: 0.0,

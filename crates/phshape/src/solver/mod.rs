@@ -16,12 +16,15 @@
 //! [`Termination::Infeasible`].
 
 mod derivative_check;
+mod hessian;
+mod kkt;
+mod sparse;
 mod trust_region;
 
 pub use derivative_check::{check_derivatives, DerivativeCheck};
+pub use hessian::{Chain, Hessian};
+pub use sparse::{BandCholesky, BandLu, RowWindows, SymmetricBand, SymmetricSink};
 pub use trust_region::{solve, SolverWorkspace};
-
-use nalgebra::DMatrix;
 
 /// A smooth equality-constrained minimization problem `min f(x) s.t. c(x) = 0`.
 pub trait Problem {
@@ -35,17 +38,47 @@ pub trait Problem {
     fn objective_gradient(&self, x: &[f64], gradient: &mut [f64]);
     /// Writes `c(x)` into `values` (length `m`).
     fn constraints(&self, x: &[f64], values: &mut [f64]);
-    /// Writes the `m x n` Jacobian of `c` at `x`.
-    fn constraint_jacobian(&self, x: &[f64], jacobian: &mut DMatrix<f64>);
-    /// Writes the `n x n` Hessian of the Lagrangian `f + lambda^T c` at `x`.
-    fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut DMatrix<f64>);
+    /// The windows of the Jacobian's rows (values zero). Default: dense rows.
+    fn jacobian_pattern(&self) -> RowWindows {
+        let n = self.num_variables();
+        RowWindows::new(n, (0..self.num_constraints()).map(|_| (0, n)))
+    }
+    /// Writes the `m x n` Jacobian of `c` at `x` into the windows of
+    /// [`Problem::jacobian_pattern`].
+    fn constraint_jacobian(&self, x: &[f64], jacobian: &mut RowWindows);
+    /// Sub-diagonals of the band part of the Hessian. Default: dense.
+    fn hessian_bandwidth(&self) -> usize {
+        self.num_variables().saturating_sub(1)
+    }
+    /// Rows of the Hessian's chain (see [`Hessian`]). Default: none.
+    fn num_chain_rows(&self) -> usize {
+        0
+    }
+    /// The zero Hessian of this problem's shape. Default: a band of
+    /// [`Problem::hessian_bandwidth`] and no chain.
+    fn hessian_pattern(&self) -> Hessian {
+        let n = self.num_variables();
+        Hessian {
+            band: SymmetricBand::zeros(n, self.hessian_bandwidth()),
+            chain: Chain::empty(n),
+        }
+    }
+    /// Writes the Hessian of the Lagrangian `f + lambda^T c` at `x` into a Hessian of the
+    /// shape of [`Problem::hessian_pattern`].
+    fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian);
     /// Number of gauge rows (continuous symmetries fixed during the step). Default: none.
     fn num_gauge_rows(&self) -> usize {
         0
     }
+    /// The windows of the gauge rows (their lengths fixed; [`Problem::gauge_rows`] may move
+    /// them). Default: dense rows.
+    fn gauge_pattern(&self) -> RowWindows {
+        let n = self.num_variables();
+        RowWindows::new(n, (0..self.num_gauge_rows()).map(|_| (0, n)))
+    }
     /// Writes the gauge rows at `x` (`num_gauge_rows() x n`): each row `g` constrains the step
     /// to `g . d = 0`. It must not be orthogonal to the symmetry's orbit direction.
-    fn gauge_rows(&self, _x: &[f64], _rows: &mut DMatrix<f64>) {}
+    fn gauge_rows(&self, _x: &[f64], _rows: &mut RowWindows) {}
 }
 
 /// Solver settings. Tolerances are in the problem's own units.

@@ -1,4 +1,5 @@
-//! Byrd-Omojokun trust-region SQP (Nocedal and Wright, section 18.5), dense.
+//! Byrd-Omojokun trust-region SQP (Nocedal and Wright, section 18.5) on banded and
+//! windowed linear algebra.
 //!
 //! Each iteration splits the step `d = v + t`:
 //!
@@ -6,17 +7,23 @@
 //!   by a dogleg between the Cauchy step and the minimum-norm Gauss-Newton step
 //!   `-J^T (J J^T + eps I)^{-1} c` (well defined for rank-deficient or over-determined `J`);
 //! * **tangential step** `t`: `min (g + W v)^T t + t^T W t / 2` on the null space of `[J; G]`
-//!   (constraints and gauge rows) within the rest of the radius, by Steihaug's projected
-//!   conjugate gradients, which follows negative curvature to the boundary instead of
-//!   needing a positive-definite `W`.
+//!   (constraints and gauge rows) within the rest of the radius: the Newton-KKT step when it
+//!   fits and has positive curvature, otherwise Steihaug's projected conjugate gradients,
+//!   which follow negative curvature to the boundary instead of needing a positive-definite
+//!   `W`.
 //!
 //! The step is judged on the merit `f + nu |c|_2` by the ratio of actual to predicted
 //! reduction, with a second-order correction against the Maratos effect; multipliers are the
 //! least-squares ones at each iterate. With the radius inactive the step is the Newton-KKT
 //! step, so convergence is quadratic near a regular solution.
+//!
+//! Every product and solve goes through [`super::kkt`]: `O(N)` work per iteration for a chain
+//! of `N` segments, and no heap allocation once the [`SolverWorkspace`] exists.
 
+use super::hessian::Hessian;
+use super::kkt::{LiftedKkt, NormalEquations};
+use super::sparse::{dot, BandCholesky, RowWindows, SymmetricBand};
 use super::{IterationRecord, Problem, SolverOptions, SolverReport, Termination};
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 /// Share of the radius the normal step may use.
 const NORMAL_SHARE: f64 = 0.8;
@@ -24,8 +31,6 @@ const NORMAL_SHARE: f64 = 0.8;
 const ACCEPT_RATIO: f64 = 1e-8;
 /// Radius below which (relative to `1 + |x|`) no further progress is possible.
 const MIN_RADIUS: f64 = 1e-14;
-/// Relative regularization of `A A^T` (rank-deficient constraint Jacobians).
-const PROJECTION_REGULARIZATION: f64 = 1e-13;
 /// `|J^T c| <= this * |J| |c|`: the violation is (nearly) stationary.
 const STATIONARY_VIOLATION: f64 = 1e-3;
 /// How far above the optimality tolerance a feasible point may stop when the trust region
@@ -35,38 +40,105 @@ const FLOOR_FACTOR: f64 = 1e3;
 /// before an infeasibility verdict.
 const STALL_ITERATIONS: usize = 12;
 
+/// Vectors of one length, for the steps.
+#[derive(Debug)]
+struct Vectors {
+    v: Vec<f64>,
+    t: Vec<f64>,
+    d: Vec<f64>,
+    linear: Vec<f64>,
+    product: Vec<f64>,
+    residual: Vec<f64>,
+    direction: Vec<f64>,
+    projected: Vec<f64>,
+    spare: Vec<f64>,
+}
+
+impl Vectors {
+    fn new(n: usize) -> Self {
+        let z = || vec![0.0; n];
+        Self {
+            v: z(),
+            t: z(),
+            d: z(),
+            linear: z(),
+            product: z(),
+            residual: z(),
+            direction: z(),
+            projected: z(),
+            spare: z(),
+        }
+    }
+}
+
 /// All buffers of a solve, sized once for a problem shape and reused across solves.
+#[derive(Debug)]
 pub struct SolverWorkspace {
-    x: DVector<f64>,
-    multipliers: DVector<f64>,
-    gradient: DVector<f64>,
-    constraints: DVector<f64>,
-    jacobian: DMatrix<f64>,
-    hessian: DMatrix<f64>,
-    gauge_rows: DMatrix<f64>,
-    trial_x: DVector<f64>,
-    trial_constraints: DVector<f64>,
+    x: Vec<f64>,
+    multipliers: Vec<f64>,
+    gradient: Vec<f64>,
+    constraints: Vec<f64>,
+    jacobian: RowWindows,
+    gauge_rows: RowWindows,
+    /// `[J; G]`.
+    rows: RowWindows,
+    hessian: Hessian,
+    normal: NormalEquations,
+    kkt: LiftedKkt,
+    trial_x: Vec<f64>,
+    trial_constraints: Vec<f64>,
+    correction_constraints: Vec<f64>,
+    /// Scratch of the row count of `[J; G]`, two of them.
+    row_scratch: Vec<f64>,
+    row_values: Vec<f64>,
+    /// Scratch of the constraint count.
+    constraint_scratch: Vec<f64>,
+    vectors: Vectors,
+    restoration: SymmetricBand,
+    restoration_factor: BandCholesky,
     history: Vec<IterationRecord>,
 }
 
 impl SolverWorkspace {
-    /// Buffers for `problem`'s dimensions.
+    /// Buffers for `problem`'s dimensions and sparsity.
     pub fn new(problem: &impl Problem) -> Self {
         let (n, m, g) = (
             problem.num_variables(),
             problem.num_constraints(),
             problem.num_gauge_rows(),
         );
+        let jacobian = problem.jacobian_pattern();
+        let gauge_rows = problem.gauge_pattern();
+        assert_eq!(
+            (jacobian.nrows(), gauge_rows.nrows()),
+            (m, g),
+            "patterns of another shape"
+        );
+        let windows = (0..m)
+            .map(|i| (jacobian.window(i).0, jacobian.window(i).1.len()))
+            .chain((0..g).map(|i| (gauge_rows.window(i).0, gauge_rows.window(i).1.len())));
+        let rows = RowWindows::new(n, windows);
+        let restoration_band = rows.max_window().saturating_sub(1);
         Self {
-            x: DVector::zeros(n),
-            multipliers: DVector::zeros(m),
-            gradient: DVector::zeros(n),
-            constraints: DVector::zeros(m),
-            jacobian: DMatrix::zeros(m, n),
-            hessian: DMatrix::zeros(n, n),
-            gauge_rows: DMatrix::zeros(g, n),
-            trial_x: DVector::zeros(n),
-            trial_constraints: DVector::zeros(m),
+            x: vec![0.0; n],
+            multipliers: vec![0.0; m],
+            gradient: vec![0.0; n],
+            constraints: vec![0.0; m],
+            jacobian,
+            gauge_rows,
+            rows,
+            hessian: problem.hessian_pattern(),
+            normal: NormalEquations::default(),
+            kkt: LiftedKkt::default(),
+            trial_x: vec![0.0; n],
+            trial_constraints: vec![0.0; m],
+            correction_constraints: vec![0.0; m],
+            row_scratch: vec![0.0; m + g],
+            row_values: vec![0.0; m + g],
+            constraint_scratch: vec![0.0; m],
+            vectors: Vectors::new(n),
+            restoration: SymmetricBand::zeros(n, restoration_band),
+            restoration_factor: BandCholesky::default(),
             history: Vec::new(),
         }
     }
@@ -76,16 +148,18 @@ impl SolverWorkspace {
         self.x.len() == problem.num_variables()
             && self.constraints.len() == problem.num_constraints()
             && self.gauge_rows.nrows() == problem.num_gauge_rows()
+            && self.hessian.chain.rows().nrows() == problem.num_chain_rows()
+            && self.hessian.band.bandwidth() >= problem.hessian_bandwidth().min(self.x.len().saturating_sub(1))
     }
 
     /// The final iterate of the last solve.
     pub fn solution(&self) -> &[f64] {
-        self.x.as_slice()
+        &self.x
     }
 
     /// The Lagrange multipliers of the last solve.
     pub fn multipliers(&self) -> &[f64] {
-        self.multipliers.as_slice()
+        &self.multipliers
     }
 
     /// The iterations of the last solve, when [`SolverOptions::record_history`] was set.
@@ -94,226 +168,221 @@ impl SolverWorkspace {
     }
 }
 
-fn max_abs(v: &DVector<f64>) -> f64 {
+fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |m, x| m.max(x.abs()))
 }
 
-/// Projection onto the null space of `A = [J; G]` and minimum-norm solves with `A`, from one
-/// Cholesky factorization of `A A^T + eps I`.
-struct NullSpace {
-    a: DMatrix<f64>,
-    factor: Option<Cholesky<f64, Dyn>>,
+fn norm(v: &[f64]) -> f64 {
+    dot(v, v).sqrt()
 }
 
-impl NullSpace {
-    fn new(jacobian: &DMatrix<f64>, gauge_rows: &DMatrix<f64>) -> Self {
-        let (m, g, n) = (jacobian.nrows(), gauge_rows.nrows(), jacobian.ncols());
-        let mut a = DMatrix::zeros(m + g, n);
-        a.view_mut((0, 0), (m, n)).copy_from(jacobian);
-        if g > 0 {
-            a.view_mut((m, 0), (g, n)).copy_from(gauge_rows);
-        }
-        let factor = if m + g == 0 {
-            None
-        } else {
-            let mut normal = &a * a.transpose();
-            let shift = PROJECTION_REGULARIZATION * normal.diagonal().amax().max(1e-300);
-            for i in 0..m + g {
-                normal[(i, i)] += shift;
-            }
-            normal.cholesky()
-        };
-        Self { a, factor }
-    }
-
-    /// `(A A^T)^{-1} rhs`, with two steps of iterative refinement that remove the bias of
-    /// the regularization wherever `A A^T` is nonsingular.
-    fn solve_normal(&self, rhs: &DVector<f64>) -> Option<DVector<f64>> {
-        let f = self.factor.as_ref()?;
-        let mut y = f.solve(rhs);
-        for _ in 0..2 {
-            let residual = rhs - &self.a * self.a.tr_mul(&y);
-            y += f.solve(&residual);
-        }
-        Some(y)
-    }
-
-    /// `r - A^T (A A^T)^{-1} A r`.
-    fn project(&self, r: &DVector<f64>) -> DVector<f64> {
-        match self.solve_normal(&(&self.a * r)) {
-            Some(y) => r - self.a.tr_mul(&y),
-            None => r.clone(),
+/// Index of the largest absolute entry.
+fn iamax(v: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, x) in v.iter().enumerate() {
+        if x.abs() > v[best].abs() {
+            best = i;
         }
     }
-
-    /// The minimum-norm `y` with `A y = -rhs` (rhs given for the constraint rows only).
-    fn min_norm_correction(&self, constraint_rhs: &DVector<f64>) -> DVector<f64> {
-        let mut full = DVector::zeros(self.a.nrows());
-        full.rows_mut(0, constraint_rhs.len())
-            .copy_from(constraint_rhs);
-        match self.solve_normal(&full) {
-            Some(y) => -self.a.tr_mul(&y),
-            None => DVector::zeros(self.a.ncols()),
-        }
-    }
-
-    /// Least-squares multipliers of the rows of `A`: `argmin |g + A^T y|`.
-    fn multipliers(&self, gradient: &DVector<f64>) -> Option<DVector<f64>> {
-        self.solve_normal(&-(&self.a * gradient))
-    }
+    best
 }
 
-/// The dogleg normal step for `min |c + J v|` within `radius`.
-fn normal_step(
-    jacobian: &DMatrix<f64>,
-    constraints: &DVector<f64>,
-    null_space: &NullSpace,
-    radius: f64,
-) -> DVector<f64> {
-    let n = jacobian.ncols();
-    if constraints.is_empty() || max_abs(constraints) == 0.0 {
-        return DVector::zeros(n);
+/// The `s >= 0` with `|t + s p| = radius`.
+fn to_boundary(t: &[f64], p: &[f64], radius: f64) -> f64 {
+    let (a, b, c) = (dot(p, p), 2.0 * dot(t, p), dot(t, t) - radius * radius);
+    if a == 0.0 {
+        return 0.0;
     }
-    let newton = null_space.min_norm_correction(constraints);
-    if newton.norm() <= radius {
-        return newton;
+    (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a)
+}
+
+/// The dogleg normal step for `min |c + J v|` within `radius`, into `ws.vectors.v`.
+fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
+    let vec = &mut ws.vectors;
+    vec.v.fill(0.0);
+    if ws.constraints.is_empty() || max_abs(&ws.constraints) == 0.0 {
+        return;
     }
-    let steepest = jacobian.tr_mul(constraints);
-    let j_steepest = jacobian * &steepest;
-    let denominator = j_steepest.norm_squared();
+    ws.normal
+        .min_norm_correction(&ws.rows, &ws.constraints, &mut vec.v, &mut ws.row_scratch);
+    let newton_norm = norm(&vec.v);
+    let linearized = |jv: &[f64], scale: f64| -> f64 {
+        jv.iter()
+            .zip(&ws.constraints)
+            .map(|(j, c)| (c + scale * j).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    ws.jacobian.mul_vec(&vec.v, &mut ws.constraint_scratch);
+    let newton_violation = linearized(&ws.constraint_scratch, 1.0);
+    let norm_c = norm(&ws.constraints);
+    if newton_norm <= radius && newton_violation <= 0.5 * norm_c {
+        return;
+    }
+    // Steepest descent of |c + J v|^2 / 2 and its Cauchy point.
+    let steepest = &mut vec.spare;
+    steepest.fill(0.0);
+    ws.jacobian
+        .tr_mul_vec_add(&ws.constraints, 1.0, steepest);
+    ws.jacobian
+        .mul_vec(steepest, &mut ws.constraint_scratch);
+    let denominator = dot(&ws.constraint_scratch, &ws.constraint_scratch);
     if denominator == 0.0 {
-        return DVector::zeros(n);
+        vec.v.fill(0.0);
+        return;
     }
-    let cauchy = &steepest * (-steepest.norm_squared() / denominator);
-    let cauchy_norm = cauchy.norm();
-    if cauchy_norm >= radius {
-        return cauchy * (radius / cauchy_norm);
+    let scale = -dot(steepest, steepest) / denominator;
+    let cauchy_norm = scale.abs() * norm(steepest);
+    // The regularized minimum-norm step loses its accuracy when `J` is rank deficient (its
+    // range-complement part cancels in roundoff); it is kept only when it beats the Cauchy
+    // point on the linearized violation.
+    let cauchy_violation = {
+        ws.jacobian.mul_vec(steepest, &mut ws.constraint_scratch);
+        linearized(&ws.constraint_scratch, scale.max(-radius / norm(steepest)))
+    };
+    let newton_is_better = newton_violation < cauchy_violation;
+    if newton_norm <= radius && newton_is_better {
+        return;
     }
-    // Point on cauchy + s (newton - cauchy) at the boundary.
-    let diff = &newton - &cauchy;
-    let (a, b, c) = (
-        diff.norm_squared(),
-        2.0 * cauchy.dot(&diff),
-        cauchy_norm * cauchy_norm - radius * radius,
-    );
-    let s = (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a);
-    cauchy + diff * s
+    if cauchy_norm >= radius || !newton_is_better {
+        let cauchy_norm = cauchy_norm.max(radius);
+        let s = scale * radius / cauchy_norm;
+        for (v, g) in vec.v.iter_mut().zip(steepest.iter()) {
+            *v = s * g;
+        }
+        return;
+    }
+    // Point on cauchy + s (newton - cauchy) at the boundary; `direction` = newton - cauchy.
+    for ((diff, newton), g) in vec.direction.iter_mut().zip(&vec.v).zip(steepest.iter()) {
+        *diff = newton - scale * g;
+    }
+    for (cauchy, g) in vec.projected.iter_mut().zip(steepest.iter()) {
+        *cauchy = scale * g;
+    }
+    let s = to_boundary(&vec.projected, &vec.direction, radius);
+    for ((v, c), diff) in vec.v.iter_mut().zip(&vec.projected).zip(&vec.direction) {
+        *v = c + s * diff;
+    }
 }
 
-/// The Newton step of `min r0^T t + t^T W t / 2` on the null space of `A`, from one LU of
-/// `[[W, A^T], [A, 0]]`, when it lies within `radius` and the curvature along it is positive
-/// (the common case near a solution); `None` otherwise, for Steihaug's method to take over.
-fn newton_tangential_step(
-    hessian: &DMatrix<f64>,
-    linear: &DVector<f64>,
-    null_space: &NullSpace,
-    radius: f64,
-) -> Option<DVector<f64>> {
-    let n = linear.len();
-    let rows = null_space.a.nrows();
-    let mut kkt = DMatrix::zeros(n + rows, n + rows);
-    kkt.view_mut((0, 0), (n, n)).copy_from(hessian);
-    kkt.view_mut((n, 0), (rows, n)).copy_from(&null_space.a);
-    kkt.view_mut((0, n), (n, rows))
-        .copy_from(&null_space.a.transpose());
-    let mut rhs = DVector::zeros(n + rows);
-    rhs.rows_mut(0, n).copy_from(&-linear);
-    let solution = kkt.lu().solve(&rhs)?;
-    let t = solution.rows(0, n).into_owned();
-    let curvature = t.dot(&(hessian * &t));
-    let finite = t.iter().all(|v| v.is_finite());
+/// The Newton step of `min r0^T t + t^T W t / 2` on the null space of `A` (the lifted KKT
+/// system), into `ws.vectors.t`, when it lies within `radius` and the curvature along it is
+/// positive (the common case near a solution); `false` otherwise, for Steihaug's method.
+fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
+    if !ws.kkt.factor(&ws.hessian, &ws.rows) {
+        return false;
+    }
+    let vec = &mut ws.vectors;
+    for (r, l) in vec.residual.iter_mut().zip(&vec.linear) {
+        *r = -l;
+    }
+    if !ws.kkt.solve(&vec.residual, &mut vec.t) {
+        return false;
+    }
+    ws.hessian.mul_vec(&vec.t, &mut vec.product);
+    let curvature = dot(&vec.t, &vec.product);
+    let t_norm = norm(&vec.t);
     // With positive curvature the solve gives `linear . t = -t^T W t < 0`; at a step too short
     // to matter (near convergence) the sign is roundoff, and Steihaug would find the same.
-    let negligible = t.norm() <= 1e-9 * (1.0 + radius);
-    let descent = linear.dot(&t) < 0.0 || negligible;
-    (finite && descent && curvature > 0.0 && t.norm() <= radius).then_some(t)
+    let negligible = t_norm <= 1e-9 * (1.0 + radius);
+    let descent = dot(&vec.linear, &vec.t) < 0.0 || negligible;
+    descent && curvature > 0.0 && t_norm <= radius
 }
 
-/// Steihaug's projected CG for `min r0^T t + t^T W t / 2` on the null space within `radius`.
-fn tangential_step(
-    hessian: &DMatrix<f64>,
-    linear: &DVector<f64>,
-    null_space: &NullSpace,
-    radius: f64,
-) -> DVector<f64> {
-    let n = linear.len();
-    let mut t = DVector::zeros(n);
+/// Steihaug's projected CG for `min r0^T t + t^T W t / 2` on the null space within `radius`,
+/// into `ws.vectors.t`.
+fn tangential_step(ws: &mut SolverWorkspace, radius: f64) {
+    let n = ws.x.len();
+    let vec = &mut ws.vectors;
+    vec.t.fill(0.0);
     if radius <= 0.0 {
-        return t;
+        return;
     }
     // The residual is kept projected (Gould, Hribar and Nocedal's residual update): its
     // range-space part is irrelevant to a null-space step and would otherwise swamp the
     // projected residual in roundoff.
-    let mut r = null_space.project(linear);
-    let mut rz = r.norm_squared();
+    ws.normal
+        .project(&ws.rows, &vec.linear, &mut vec.residual, &mut ws.row_scratch);
+    let mut rz = dot(&vec.residual, &vec.residual);
     if rz == 0.0 {
-        return t;
+        return;
     }
     let tolerance = 1e-24 * rz;
-    let mut p = -&r;
-    let to_boundary = |t: &DVector<f64>, p: &DVector<f64>| {
-        let (a, b, c) = (
-            p.norm_squared(),
-            2.0 * t.dot(p),
-            t.norm_squared() - radius * radius,
-        );
-        if a == 0.0 {
-            return 0.0;
-        }
-        (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a)
-    };
-    let curvature_floor = 1e-14 * hessian.amax().max(1e-300);
+    for (p, r) in vec.direction.iter_mut().zip(&vec.residual) {
+        *p = -r;
+    }
+    let curvature_floor = 1e-14 * ws.hessian.scale().max(1e-300);
     for _ in 0..2 * n + 10 {
-        let wp = hessian * &p;
-        let curvature = p.dot(&wp);
-        if curvature <= curvature_floor * p.norm_squared() {
-            let s = to_boundary(&t, &p);
-            return t + p * s;
+        ws.hessian.mul_vec(&vec.direction, &mut vec.product);
+        let curvature = dot(&vec.direction, &vec.product);
+        let p_sq = dot(&vec.direction, &vec.direction);
+        let boundary = |t: &mut [f64], p: &[f64]| {
+            let s = to_boundary(t, p, radius);
+            for (t, p) in t.iter_mut().zip(p) {
+                *t += s * p;
+            }
+        };
+        if curvature <= curvature_floor * p_sq {
+            boundary(&mut vec.t, &vec.direction);
+            return;
         }
         let alpha = rz / curvature;
-        let next = &t + &p * alpha;
-        if next.norm() >= radius {
-            let s = to_boundary(&t, &p);
-            return t + p * s;
+        let next_sq: f64 = vec
+            .t
+            .iter()
+            .zip(&vec.direction)
+            .map(|(t, p)| (t + alpha * p).powi(2))
+            .sum();
+        if next_sq.sqrt() >= radius {
+            boundary(&mut vec.t, &vec.direction);
+            return;
         }
-        t = next;
-        r.axpy(alpha, &wp, 1.0);
-        r = null_space.project(&r);
-        let rz_next = r.norm_squared();
+        for (t, p) in vec.t.iter_mut().zip(&vec.direction) {
+            *t += alpha * p;
+        }
+        for (r, wp) in vec.residual.iter_mut().zip(&vec.product) {
+            *r += alpha * wp;
+        }
+        ws.normal
+            .project(&ws.rows, &vec.residual, &mut vec.projected, &mut ws.row_scratch);
+        std::mem::swap(&mut vec.residual, &mut vec.projected);
+        let rz_next = dot(&vec.residual, &vec.residual);
         if rz_next <= tolerance {
             break;
         }
-        p = -&r + p * (rz_next / rz);
+        let beta = rz_next / rz;
+        for (p, r) in vec.direction.iter_mut().zip(&vec.residual) {
+            *p = -r + beta * *p;
+        }
         rz = rz_next;
     }
-    t
 }
 
 /// Evaluates `f`, `grad f`, `c`, `J`, the gauge rows and the least-squares multipliers at
-/// `ws.x`; returns `(f, |c|_inf, |grad f + J^T lambda + G^T mu|_inf)` and the null-space
-/// factorization for the step.
-fn evaluate<P: Problem>(problem: &P, ws: &mut SolverWorkspace) -> (f64, f64, f64, NullSpace) {
-    let x = ws.x.as_slice();
+/// `ws.x` and factors the normal equations of `[J; G]`; returns
+/// `(f, |c|_inf, |grad f + J^T lambda + G^T mu|_inf)`.
+fn evaluate<P: Problem>(problem: &P, ws: &mut SolverWorkspace) -> (f64, f64, f64) {
+    let x = &ws.x;
     let f = problem.objective(x);
-    problem.objective_gradient(x, ws.gradient.as_mut_slice());
-    problem.constraints(x, ws.constraints.as_mut_slice());
+    problem.objective_gradient(x, &mut ws.gradient);
+    problem.constraints(x, &mut ws.constraints);
     problem.constraint_jacobian(x, &mut ws.jacobian);
     problem.gauge_rows(x, &mut ws.gauge_rows);
-    let null_space = NullSpace::new(&ws.jacobian, &ws.gauge_rows);
     let m = ws.multipliers.len();
-    let mut stationarity = ws.gradient.clone();
-    if let Some(y) = null_space.multipliers(&ws.gradient) {
-        if y.iter().all(|v| v.is_finite()) {
-            ws.multipliers.copy_from(&y.rows(0, m));
-            stationarity += null_space.a.tr_mul(&y);
-        }
+    ws.rows.copy_rows_from(&ws.jacobian, 0);
+    ws.rows.copy_rows_from(&ws.gauge_rows, m);
+    ws.normal.factor(&ws.rows);
+    let stationarity = &mut ws.vectors.spare;
+    stationarity.copy_from_slice(&ws.gradient);
+    if ws
+        .normal
+        .multipliers(&ws.rows, &ws.gradient, &mut ws.row_values)
+        && ws.row_values.iter().all(|v| v.is_finite())
+    {
+        ws.multipliers.copy_from_slice(&ws.row_values[..m]);
+        ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
     }
-    (
-        f,
-        max_abs(&ws.constraints),
-        max_abs(&stationarity),
-        null_space,
-    )
+    (f, max_abs(&ws.constraints), max_abs(stationarity))
 }
 
 /// Levenberg-Marquardt on `|c(x)|^2 / 2` from `ws.x` (Gauss-Newton matrix `J^T J + G^T G`
@@ -325,37 +394,50 @@ fn restore_feasibility<P: Problem>(
     max_steps: usize,
     tolerance: f64,
 ) -> usize {
-    let n = problem.num_variables();
     let mut damping = 1e-6;
     let mut growth = 2.0;
-    problem.constraints(ws.x.as_slice(), ws.constraints.as_mut_slice());
-    let mut violation_sq = ws.constraints.norm_squared();
+    problem.constraints(&ws.x, &mut ws.constraints);
+    let mut violation_sq = dot(&ws.constraints, &ws.constraints);
     let mut steps = 0;
     while steps < max_steps && max_abs(&ws.constraints) > tolerance {
         steps += 1;
-        problem.constraint_jacobian(ws.x.as_slice(), &mut ws.jacobian);
-        problem.gauge_rows(ws.x.as_slice(), &mut ws.gauge_rows);
-        let gradient = ws.jacobian.tr_mul(&ws.constraints);
-        let mut normal = ws.jacobian.tr_mul(&ws.jacobian);
-        normal.gemm_tr(1.0, &ws.gauge_rows, &ws.gauge_rows, 1.0);
-        let scale = normal.diagonal().amax().max(1e-300);
+        problem.constraint_jacobian(&ws.x, &mut ws.jacobian);
+        problem.gauge_rows(&ws.x, &mut ws.gauge_rows);
+        let vec = &mut ws.vectors;
+        vec.linear.fill(0.0);
+        ws.jacobian
+            .tr_mul_vec_add(&ws.constraints, 1.0, &mut vec.linear);
+        ws.restoration.clear();
+        ws.jacobian.add_gram_to(1.0, &mut ws.restoration);
+        ws.gauge_rows.add_gram_to(1.0, &mut ws.restoration);
+        let scale = ws.restoration.max_diagonal().max(1e-300);
         let mut accepted = false;
         for _ in 0..40 {
-            let mut damped = normal.clone();
-            for i in 0..n {
-                damped[(i, i)] += damping * scale;
-            }
-            let Some(cholesky) = damped.cholesky() else {
+            if !ws
+                .restoration_factor
+                .factor(&ws.restoration, damping * scale)
+            {
                 damping *= growth;
                 growth *= 2.0;
                 continue;
-            };
-            let step = -cholesky.solve(&gradient);
-            let predicted = violation_sq - (&ws.constraints + &ws.jacobian * &step).norm_squared();
-            ws.trial_x.copy_from(&ws.x);
-            ws.trial_x += &step;
-            problem.constraints(ws.trial_x.as_slice(), ws.trial_constraints.as_mut_slice());
-            let trial_sq = ws.trial_constraints.norm_squared();
+            }
+            for (s, g) in vec.d.iter_mut().zip(&vec.linear) {
+                *s = -g;
+            }
+            ws.restoration_factor.solve_in_place(&mut vec.d);
+            ws.jacobian.mul_vec(&vec.d, &mut ws.constraint_scratch);
+            let linearized: f64 = ws
+                .constraint_scratch
+                .iter()
+                .zip(&ws.constraints)
+                .map(|(jd, c)| (c + jd).powi(2))
+                .sum();
+            let predicted = violation_sq - linearized;
+            for ((t, x), s) in ws.trial_x.iter_mut().zip(&ws.x).zip(&vec.d) {
+                *t = x + s;
+            }
+            problem.constraints(&ws.trial_x, &mut ws.trial_constraints);
+            let trial_sq = dot(&ws.trial_constraints, &ws.trial_constraints);
             let ratio = (violation_sq - trial_sq) / predicted;
             if trial_sq.is_finite() && predicted > 0.0 && ratio > 1e-4 {
                 damping *= (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0);
@@ -376,9 +458,16 @@ fn restore_feasibility<P: Problem>(
     steps
 }
 
+/// `f + penalty |c|` at `x`, the constraints left in `c`.
+fn merit_at<P: Problem>(problem: &P, penalty: f64, x: &[f64], c: &mut [f64]) -> f64 {
+    problem.constraints(x, c);
+    problem.objective(x) + penalty * norm(c)
+}
+
 /// Minimizes `problem` from `x0`. The solution and multipliers stay in `workspace`.
 ///
-/// Never panics on numerical trouble: the report's termination says what happened.
+/// Never panics on numerical trouble: the report's termination says what happened. Once
+/// `workspace` exists, a solve allocates nothing (unless history is recorded).
 ///
 /// # Panics
 /// If `workspace` was built for a problem of another shape or `x0` has the wrong length.
@@ -395,7 +484,7 @@ pub fn solve<P: Problem>(
     assert_eq!(x0.len(), problem.num_variables(), "x0 has the wrong length");
     let m = problem.num_constraints();
     let ws = workspace;
-    ws.x.as_mut_slice().copy_from_slice(x0);
+    ws.x.copy_from_slice(x0);
     ws.history.clear();
     ws.multipliers.fill(0.0);
     let restoration_steps = if options.restore_first && m > 0 {
@@ -422,12 +511,12 @@ pub fn solve<P: Problem>(
         optimality_residual: f64::NAN,
     };
 
-    let (mut f, mut violation, mut optimality, mut null_space) = evaluate(problem, ws);
+    let (mut f, mut violation, mut optimality) = evaluate(problem, ws);
     for iteration in restoration_steps..=options.max_iterations {
         report.iterations = iteration;
         report.objective = f;
         report.max_constraint_violation = violation;
-        report.worst_constraint = (m > 0).then(|| ws.constraints.iamax());
+        report.worst_constraint = (m > 0).then(|| iamax(&ws.constraints));
         report.optimality_residual = optimality;
         if !(f.is_finite() && violation.is_finite() && optimality.is_finite()) {
             report.termination = Termination::NumericalFailure;
@@ -444,8 +533,11 @@ pub fn solve<P: Problem>(
             best_violation_iteration = iteration;
         }
         let stationary_violation = {
-            let jtc = ws.jacobian.tr_mul(&ws.constraints);
-            jtc.norm() <= STATIONARY_VIOLATION * ws.jacobian.norm() * ws.constraints.norm()
+            let jtc = &mut ws.vectors.spare;
+            jtc.fill(0.0);
+            ws.jacobian.tr_mul_vec_add(&ws.constraints, 1.0, jtc);
+            norm(jtc)
+                <= STATIONARY_VIOLATION * ws.jacobian.frobenius_norm() * norm(&ws.constraints)
         };
         let infeasible = violation > options.constraint_tolerance;
         if infeasible
@@ -474,38 +566,48 @@ pub fn solve<P: Problem>(
             break;
         }
 
-        let x = ws.x.as_slice();
-        problem.lagrangian_hessian(x, ws.multipliers.as_slice(), &mut ws.hessian);
-        let v = normal_step(
-            &ws.jacobian,
-            &ws.constraints,
-            &null_space,
-            NORMAL_SHARE * radius,
-        );
-        let linear = &ws.gradient + &ws.hessian * &v;
-        let t_radius = (radius * radius - v.norm_squared()).max(0.0).sqrt();
-        let t = newton_tangential_step(&ws.hessian, &linear, &null_space, t_radius)
-            .unwrap_or_else(|| tangential_step(&ws.hessian, &linear, &null_space, t_radius));
-        let d = &v + &t;
+        problem.lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
+        normal_step(ws, NORMAL_SHARE * radius);
+        {
+            let vec = &mut ws.vectors;
+            ws.hessian.mul_vec(&vec.v, &mut vec.linear);
+            for (l, g) in vec.linear.iter_mut().zip(&ws.gradient) {
+                *l += g;
+            }
+        }
+        let v_sq = dot(&ws.vectors.v, &ws.vectors.v);
+        let t_radius = (radius * radius - v_sq).max(0.0).sqrt();
+        if !newton_tangential_step(ws, t_radius) {
+            tangential_step(ws, t_radius);
+        }
+        let vec = &mut ws.vectors;
+        for ((d, v), t) in vec.d.iter_mut().zip(&vec.v).zip(&vec.t) {
+            *d = v + t;
+        }
 
         // Merit f + nu |c| and the predicted reduction of its model.
-        let norm_c = ws.constraints.norm();
-        let linearized = (&ws.constraints + &ws.jacobian * &d).norm();
-        let quadratic = ws.gradient.dot(&d) + 0.5 * d.dot(&(&ws.hessian * &d));
+        let norm_c = norm(&ws.constraints);
+        ws.jacobian.mul_vec(&vec.d, &mut ws.constraint_scratch);
+        let linearized = ws
+            .constraint_scratch
+            .iter()
+            .zip(&ws.constraints)
+            .map(|(jd, c)| (c + jd).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        ws.hessian.mul_vec(&vec.d, &mut vec.product);
+        let quadratic = dot(&ws.gradient, &vec.d) + 0.5 * dot(&vec.d, &vec.product);
         let feasibility_gain = norm_c - linearized;
         if feasibility_gain > 1e-14 * norm_c.max(1e-300) {
             penalty = penalty.max(1.1 * quadratic / (0.9 * feasibility_gain));
         }
         let predicted = -quadratic + penalty * feasibility_gain;
         let merit = f + penalty * norm_c;
-        let merit_at = |x: &DVector<f64>, c: &mut DVector<f64>| {
-            problem.constraints(x.as_slice(), c.as_mut_slice());
-            problem.objective(x.as_slice()) + penalty * c.norm()
-        };
 
-        ws.trial_x.copy_from(&ws.x);
-        ws.trial_x += &d;
-        let mut trial_merit = merit_at(&ws.trial_x, &mut ws.trial_constraints);
+        for ((t, x), d) in ws.trial_x.iter_mut().zip(&ws.x).zip(&vec.d) {
+            *t = x + d;
+        }
+        let mut trial_merit = merit_at(problem, penalty, &ws.trial_x, &mut ws.trial_constraints);
         let roundoff = 1e-15 * merit.abs().max(1e-300) * 10.0;
         let ratio_of = |trial: f64| {
             if predicted <= roundoff {
@@ -527,20 +629,28 @@ pub fn solve<P: Problem>(
         let mut corrected = false;
         if ratio < ACCEPT_RATIO && m > 0 && trial_merit.is_finite() {
             // Second-order correction: back onto the constraints along the range of J^T.
-            let correction = null_space.min_norm_correction(&ws.trial_constraints);
-            let soc_x = &ws.trial_x + &correction;
-            let mut soc_c = ws.trial_constraints.clone();
-            let soc_merit = merit_at(&soc_x, &mut soc_c);
+            let correction = &mut vec.spare;
+            ws.normal.min_norm_correction(
+                &ws.rows,
+                &ws.trial_constraints,
+                correction,
+                &mut ws.row_scratch,
+            );
+            for (c, t) in correction.iter_mut().zip(&ws.trial_x) {
+                *c += t;
+            }
+            let soc_merit = merit_at(problem, penalty, correction, &mut ws.correction_constraints);
             if soc_merit.is_finite() && ratio_of(soc_merit) >= ACCEPT_RATIO {
-                ws.trial_x.copy_from(&soc_x);
-                ws.trial_constraints.copy_from(&soc_c);
+                ws.trial_x.copy_from_slice(correction);
+                ws.trial_constraints
+                    .copy_from_slice(&ws.correction_constraints);
                 trial_merit = soc_merit;
                 ratio = ratio_of(soc_merit);
                 corrected = true;
             }
         }
         let accepted = ratio >= ACCEPT_RATIO;
-        let step_norm = d.norm();
+        let step_norm = norm(&vec.d);
         if ratio > 0.75 && step_norm >= 0.8 * radius {
             radius *= 2.0;
         } else if ratio < 0.25 {
@@ -562,7 +672,7 @@ pub fn solve<P: Problem>(
         if accepted {
             let _ = trial_merit;
             std::mem::swap(&mut ws.x, &mut ws.trial_x);
-            (f, violation, optimality, null_space) = evaluate(problem, ws);
+            (f, violation, optimality) = evaluate(problem, ws);
         }
     }
     report
@@ -604,25 +714,24 @@ mod tests {
                 c[0] = x[0] * x[0] - x[1] - 1.0;
             }
         }
-        fn constraint_jacobian(&self, x: &[f64], j: &mut DMatrix<f64>) {
-            if self.inconsistent {
-                for r in 0..2 {
-                    j[(r, 0)] = 2.0 * x[0];
-                    j[(r, 1)] = 2.0 * x[1];
-                }
+        fn constraint_jacobian(&self, x: &[f64], j: &mut RowWindows) {
+            let rows: &[[f64; 2]] = if self.inconsistent {
+                &[[2.0 * x[0], 2.0 * x[1]], [2.0 * x[0], 2.0 * x[1]]]
             } else {
-                j[(0, 0)] = 2.0 * x[0];
-                j[(0, 1)] = -1.0;
+                &[[2.0 * x[0], -1.0]]
+            };
+            for (r, values) in rows.iter().enumerate() {
+                j.window_mut(r).1.copy_from_slice(values);
             }
         }
-        fn lagrangian_hessian(&self, _x: &[f64], l: &[f64], h: &mut DMatrix<f64>) {
-            h.fill(0.0);
+        fn lagrangian_hessian(&self, _x: &[f64], l: &[f64], h: &mut Hessian) {
+            h.clear();
             if self.inconsistent {
-                h[(0, 0)] = 2.0 + 2.0 * (l[0] + l[1]);
-                h[(1, 1)] = 2.0 + 2.0 * (l[0] + l[1]);
+                h.band.add_lower(0, 0, 2.0 + 2.0 * (l[0] + l[1]));
+                h.band.add_lower(1, 1, 2.0 + 2.0 * (l[0] + l[1]));
             } else {
-                h[(0, 0)] = 2.0 + 2.0 * l[0];
-                h[(1, 1)] = 2.0;
+                h.band.add_lower(0, 0, 2.0 + 2.0 * l[0]);
+                h.band.add_lower(1, 1, 2.0);
             }
         }
     }

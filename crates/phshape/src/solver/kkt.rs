@@ -1,0 +1,456 @@
+//! The two linear systems of an SQP iteration, banded.
+//!
+//! * [`NormalEquations`]: `(A A^T + eps I) y = r` for the constraint and gauge rows `A`, the
+//!   projection onto their null space, minimum-norm corrections and least-squares
+//!   multipliers. Rows sorted by their first column make `A A^T` a band (rows overlap only
+//!   with near neighbours), factored by [`BandCholesky`].
+//! * [`LiftedKkt`]: the Newton-KKT system `[[W, A^T], [A, 0]] [t; y] = [-r; 0]` with
+//!   `W = B + G^T L^T D L G` ([`Hessian`]). The chain is lifted: with `u = L^T D L G t`,
+//!   `G t = L^{-1} D^{-1} L^{-T} u = T u`, and `L^{-1}` is a block difference, so `T` is
+//!   block tridiagonal (`T_jj = 1/w_j + 1/w_{j-1}`, `T_{j,j-1} = -1/w_{j-1}`). The system
+//!   `[[B, A^T, G^T], [A, 0, 0], [G, 0, -T]]`, every unknown placed at the middle of the
+//!   columns it touches, is a band whose width does not grow with the number of segments; it
+//!   is factored by [`BandLu`] with partial pivoting (the matrix is indefinite).
+//!
+//! Both keep their ordering while the row windows stay put (the gauge row moves only when
+//! the largest coefficient pair changes) and reuse every buffer.
+
+use super::hessian::Hessian;
+use super::sparse::{dot, BandCholesky, BandLu, RowWindows, SymmetricBand};
+
+/// Relative regularization of `A A^T` (rank-deficient constraint Jacobians).
+const PROJECTION_REGULARIZATION: f64 = 1e-13;
+
+/// Factored normal equations of the rows `A`.
+#[derive(Debug, Default)]
+pub(super) struct NormalEquations {
+    /// Row indices of `A` sorted by first column.
+    order: Vec<usize>,
+    /// Starts of the rows when `order` was made.
+    starts: Vec<usize>,
+    normal: Option<SymmetricBand>,
+    cholesky: BandCholesky,
+    ok: bool,
+    /// Scratch: rows (sorted), rows, rows, columns.
+    sorted: Vec<f64>,
+    rows: Vec<f64>,
+    input: Vec<f64>,
+    columns: Vec<f64>,
+}
+
+impl NormalEquations {
+    fn reorder(&mut self, a: &RowWindows) {
+        let r = a.nrows();
+        let unchanged = self.starts.len() == r
+            && self.normal.is_some()
+            && (0..r).all(|i| a.window(i).0 == self.starts[i]);
+        if unchanged {
+            return;
+        }
+        self.starts.clear();
+        self.starts.extend((0..r).map(|i| a.window(i).0));
+        self.order.clear();
+        self.order.extend(0..r);
+        let starts = &self.starts;
+        self.order.sort_by_key(|&i| (starts[i], i));
+        // Rows p < q (sorted) overlap only if q starts before p ends.
+        let mut bandwidth = 0;
+        for p in 0..r {
+            let (start, w) = a.window(self.order[p]);
+            let end = start + w.len();
+            let reach = self.order[p..].partition_point(|&i| self.starts[i] < end);
+            bandwidth = bandwidth.max(reach.saturating_sub(1));
+        }
+        self.normal = Some(SymmetricBand::zeros(r, bandwidth));
+        self.sorted.resize(r, 0.0);
+        self.rows.resize(r, 0.0);
+        self.columns.resize(a.ncols(), 0.0);
+    }
+
+    /// Factors `A A^T + eps I` for the rows `a`.
+    pub fn factor(&mut self, a: &RowWindows) {
+        self.ok = false;
+        if a.nrows() == 0 {
+            return;
+        }
+        self.reorder(a);
+        self.columns.resize(a.ncols(), 0.0);
+        let normal = self.normal.as_mut().expect("ordered");
+        normal.clear();
+        let b = normal.bandwidth();
+        let r = a.nrows();
+        for p in 0..r {
+            let (sp, wp) = a.window(self.order[p]);
+            for q in p..(p + b + 1).min(r) {
+                let (sq, wq) = a.window(self.order[q]);
+                let (lo, hi) = (sp.max(sq), (sp + wp.len()).min(sq + wq.len()));
+                if lo < hi {
+                    let v = dot(&wp[lo - sp..hi - sp], &wq[lo - sq..hi - sq]);
+                    normal.add_lower(q, p, v);
+                }
+            }
+        }
+        let shift = PROJECTION_REGULARIZATION * normal.max_diagonal().max(1e-300);
+        self.ok = self.cholesky.factor(normal, shift);
+    }
+
+    /// Whether the last factorization succeeded.
+    #[cfg(test)]
+    pub fn is_ok(&self) -> bool {
+        self.ok
+    }
+
+    fn solve_once(&mut self, rhs: &[f64], out: &mut [f64], accumulate: bool) {
+        for (p, &i) in self.order.iter().enumerate() {
+            self.sorted[p] = rhs[i];
+        }
+        self.cholesky.solve_in_place(&mut self.sorted);
+        for (p, &i) in self.order.iter().enumerate() {
+            if accumulate {
+                out[i] += self.sorted[p];
+            } else {
+                out[i] = self.sorted[p];
+            }
+        }
+    }
+
+    /// `out = (A A^T)^{-1} rhs`, with two steps of iterative refinement that remove the bias
+    /// of the regularization wherever `A A^T` is nonsingular; `false` if not factored.
+    pub fn solve(&mut self, a: &RowWindows, rhs: &[f64], out: &mut [f64]) -> bool {
+        if !self.ok {
+            return false;
+        }
+        self.solve_once(rhs, out, false);
+        let mut residual = std::mem::take(&mut self.rows);
+        for _ in 0..2 {
+            self.columns.fill(0.0);
+            a.tr_mul_vec_add(out, 1.0, &mut self.columns);
+            a.mul_vec(&self.columns, &mut residual);
+            for (res, r) in residual.iter_mut().zip(rhs) {
+                *res = r - *res;
+            }
+            self.solve_once(&residual, out, true);
+        }
+        self.rows = residual;
+        true
+    }
+
+    /// `out = v - A^T (A A^T)^{-1} A v`; `rows` is scratch of `A`'s row count.
+    pub fn project(&mut self, a: &RowWindows, v: &[f64], out: &mut [f64], rows: &mut [f64]) {
+        out.copy_from_slice(v);
+        if !self.ok {
+            return;
+        }
+        let mut av = std::mem::take(&mut self.input);
+        av.resize(a.nrows(), 0.0);
+        a.mul_vec(v, &mut av);
+        let solved = self.solve(a, &av, rows);
+        self.input = av;
+        if solved {
+            a.tr_mul_vec_add(rows, -1.0, out);
+        }
+    }
+
+    /// `out = -A^T (A A^T)^{-1} [c; 0]`, the minimum-norm `y` with `A y = -[c; 0]` (`c` for
+    /// the first rows); `rows` is scratch of `A`'s row count.
+    pub fn min_norm_correction(
+        &mut self,
+        a: &RowWindows,
+        c: &[f64],
+        out: &mut [f64],
+        rows: &mut [f64],
+    ) {
+        out.fill(0.0);
+        if !self.ok {
+            return;
+        }
+        let mut full = std::mem::take(&mut self.input);
+        full.resize(a.nrows(), 0.0);
+        full.fill(0.0);
+        full[..c.len()].copy_from_slice(c);
+        let solved = self.solve(a, &full, rows);
+        self.input = full;
+        if solved {
+            a.tr_mul_vec_add(rows, -1.0, out);
+        }
+    }
+
+    /// The least-squares multipliers `argmin |g + A^T y|` into `out`; `false` if not factored.
+    pub fn multipliers(&mut self, a: &RowWindows, g: &[f64], out: &mut [f64]) -> bool {
+        if !self.ok {
+            return false;
+        }
+        let mut ag = std::mem::take(&mut self.input);
+        ag.resize(a.nrows(), 0.0);
+        a.mul_vec(g, &mut ag);
+        for v in &mut ag {
+            *v = -*v;
+        }
+        let solved = self.solve(a, &ag, out);
+        self.input = ag;
+        solved
+    }
+}
+
+/// Which block of the lifted KKT system an unknown belongs to, in placement order at a tie.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Block {
+    Primal,
+    Row,
+    Chain,
+}
+
+/// The factored lifted Newton-KKT system.
+#[derive(Debug, Default)]
+pub(super) struct LiftedKkt {
+    /// Position of each unknown (primal, rows of `A`, chain rows) in the band order.
+    position: Vec<usize>,
+    placement: Vec<(usize, Block, usize)>,
+    /// Starts of `A`'s rows, primal and chain sizes when `position` was made.
+    signature: Vec<usize>,
+    bandwidth: usize,
+    lu: BandLu,
+    ok: bool,
+    work: Vec<f64>,
+}
+
+impl LiftedKkt {
+    fn reorder(&mut self, w: &Hessian, a: &RowWindows) {
+        let (n, r, c) = (w.dim(), a.nrows(), w.chain.rows().nrows());
+        let chain = w.chain.rows();
+        let same = self.signature.len() == r + 2
+            && self.signature[r] == n
+            && self.signature[r + 1] == c
+            && (0..r).all(|i| a.window(i).0 == self.signature[i]);
+        if same {
+            return;
+        }
+        self.signature.clear();
+        self.signature.extend((0..r).map(|i| a.window(i).0));
+        self.signature.extend([n, c]);
+        // Keys are doubled column positions: an unknown sits at the middle of its window.
+        let middle = |(start, w): (usize, &[f64])| 2 * start + w.len().max(1) - 1;
+        self.placement.clear();
+        self.placement
+            .extend((0..n).map(|j| (2 * j, Block::Primal, j)));
+        self.placement
+            .extend((0..r).map(|i| (middle(a.window(i)), Block::Row, i)));
+        self.placement
+            .extend((0..c).map(|k| (middle(chain.window(k)), Block::Chain, k)));
+        self.placement.sort_unstable();
+        self.position.clear();
+        self.position.resize(n + r + c, 0);
+        for (p, &(_, block, i)) in self.placement.iter().enumerate() {
+            let index = match block {
+                Block::Primal => i,
+                Block::Row => n + i,
+                Block::Chain => n + r + i,
+            };
+            self.position[index] = p;
+        }
+        // The band: the Hessian's band, each row's window ends, and the chain's couplings
+        // to the same coordinate of the neighbouring group.
+        let pos = &self.position;
+        let mut bandwidth = 0usize;
+        let hb = w.band.bandwidth();
+        for j in 0..n.saturating_sub(hb) {
+            bandwidth = bandwidth.max(pos[j + hb] - pos[j]);
+        }
+        if n > 0 && hb >= n {
+            bandwidth = bandwidth.max(pos[n - 1] - pos[0]);
+        }
+        let mut window_reach = |row: usize, (start, v): (usize, &[f64])| {
+            if !v.is_empty() {
+                for col in [start, start + v.len() - 1] {
+                    bandwidth = bandwidth.max(pos[row].abs_diff(pos[col]));
+                }
+            }
+        };
+        for i in 0..r {
+            window_reach(n + i, a.window(i));
+        }
+        for k in 0..c {
+            window_reach(n + r + k, chain.window(k));
+        }
+        let s = w.chain.group_size();
+        for k in s..c {
+            bandwidth = bandwidth.max(pos[n + r + k].abs_diff(pos[n + r + k - s]));
+        }
+        self.bandwidth = bandwidth;
+        self.work.resize(n + r + c, 0.0);
+    }
+
+    /// Assembles and factors the system for `W` and the rows `a`; `false` if singular.
+    pub fn factor(&mut self, w: &Hessian, a: &RowWindows) -> bool {
+        self.reorder(w, a);
+        let (n, r) = (w.dim(), a.nrows());
+        let chain = &w.chain;
+        let c = chain.rows().nrows();
+        let size = n + r + c;
+        self.lu.reset(size, self.bandwidth, self.bandwidth);
+        let pos = &self.position;
+        let hb = w.band.bandwidth();
+        for j in 0..n {
+            for i in j..(j + hb + 1).min(n) {
+                let v = w.band.get(i, j);
+                if v != 0.0 {
+                    self.lu.add(pos[i], pos[j], v);
+                    if i != j {
+                        self.lu.add(pos[j], pos[i], v);
+                    }
+                }
+            }
+        }
+        let mut put_rows = |first: usize, rows: &RowWindows| {
+            for k in 0..rows.nrows() {
+                let (start, v) = rows.window(k);
+                for (d, &value) in v.iter().enumerate() {
+                    if value != 0.0 {
+                        self.lu.add(pos[first + k], pos[start + d], value);
+                        self.lu.add(pos[start + d], pos[first + k], value);
+                    }
+                }
+            }
+        };
+        put_rows(n, a);
+        put_rows(n + r, chain.rows());
+        // -T, T = L^{-1} D^{-1} L^{-T}.
+        let s = chain.group_size();
+        let inverse = |group: usize| 1.0 / chain.weights()[group];
+        for k in 0..c {
+            let group = k / s;
+            let mut diagonal = inverse(group);
+            if group > 0 {
+                diagonal += inverse(group - 1);
+                let v = inverse(group - 1);
+                self.lu.add(pos[n + r + k], pos[n + r + k - s], v);
+                self.lu.add(pos[n + r + k - s], pos[n + r + k], v);
+            }
+            self.lu.add(pos[n + r + k], pos[n + r + k], -diagonal);
+        }
+        self.ok = size > 0 && self.lu.factor();
+        self.ok
+    }
+
+    /// The primal part `t` of the solution for the right-hand side `[rhs; 0; 0]`; `false`
+    /// if the last factorization failed or the solution is not finite.
+    pub fn solve(&mut self, rhs: &[f64], t: &mut [f64]) -> bool {
+        if !self.ok {
+            return false;
+        }
+        self.work.fill(0.0);
+        for (j, v) in rhs.iter().enumerate() {
+            self.work[self.position[j]] = *v;
+        }
+        self.lu.solve_in_place(&mut self.work);
+        for (j, out) in t.iter_mut().enumerate() {
+            *out = self.work[self.position[j]];
+        }
+        t.iter().all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::hessian::Chain;
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+    use rand::{Rng, SeedableRng};
+
+    /// A random banded Hessian with a chain, and constraint rows, like a small
+    /// reconstruction: `n` unknowns in blocks of 4.
+    fn system(blocks: usize, seed: u64) -> (Hessian, RowWindows) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let n = 4 * blocks;
+        let mut band = SymmetricBand::zeros(n, 11);
+        for j in 0..n {
+            for i in j..(j + 12).min(n) {
+                band.add_lower(i, j, rng.gen_range(-1.0..1.0));
+            }
+        }
+        let groups = blocks - 2;
+        let windows: Vec<(usize, usize)> = (0..groups)
+            .flat_map(|l| std::iter::repeat((4 * l, 12)).take(3))
+            .collect();
+        let mut chain = Chain::new(n, windows, 3);
+        for k in 0..chain.rows().nrows() {
+            for v in chain.rows_mut().window_mut(k).1 {
+                *v = rng.gen_range(-1.0..1.0);
+            }
+        }
+        for w in chain.weights_mut() {
+            *w = rng.gen_range(0.5..50.0);
+        }
+        let mut a = RowWindows::new(n, (0..groups).map(|l| (4 * l, 12)).chain([(8, 4)]));
+        for k in 0..a.nrows() {
+            for v in a.window_mut(k).1 {
+                *v = rng.gen_range(-1.0..1.0);
+            }
+        }
+        (Hessian { band, chain }, a)
+    }
+
+    #[test]
+    fn the_lifted_system_gives_the_dense_newton_step() {
+        for (blocks, seed) in [(3, 1), (5, 2), (12, 3)] {
+            let (w, a) = system(blocks, seed);
+            let (n, r) = (w.dim(), a.nrows());
+            let dense_w = w.to_dense();
+            let dense_a = a.to_dense();
+            let mut kkt = DMatrix::zeros(n + r, n + r);
+            kkt.view_mut((0, 0), (n, n)).copy_from(&dense_w);
+            kkt.view_mut((n, 0), (r, n)).copy_from(&dense_a);
+            kkt.view_mut((0, n), (n, r)).copy_from(&dense_a.transpose());
+            let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+            let mut full = DVector::zeros(n + r);
+            full.rows_mut(0, n).copy_from_slice(&rhs);
+            let expected = kkt.lu().solve(&full).expect("nonsingular");
+
+            let mut lifted = LiftedKkt::default();
+            assert!(lifted.factor(&w, &a));
+            let mut t = vec![0.0; n];
+            assert!(lifted.solve(&rhs, &mut t));
+            let error = (DVector::from_vec(t) - expected.rows(0, n)).amax();
+            assert!(error < 1e-9 * expected.amax().max(1.0), "blocks {blocks}: {error}");
+            // The band does not grow with the number of blocks.
+            assert!(lifted.bandwidth <= 40, "bandwidth {}", lifted.bandwidth);
+        }
+    }
+
+    #[test]
+    fn normal_equations_project_onto_the_null_space() {
+        let (_, a) = system(8, 4);
+        let (n, r) = (a.ncols(), a.nrows());
+        let mut normal = NormalEquations::default();
+        normal.factor(&a);
+        assert!(normal.is_ok());
+        let v: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let (mut p, mut rows) = (vec![0.0; n], vec![0.0; r]);
+        normal.project(&a, &v, &mut p, &mut rows);
+        let mut ap = vec![0.0; r];
+        a.mul_vec(&p, &mut ap);
+        assert!(ap.iter().all(|x| x.abs() < 1e-12), "{ap:?}");
+        // v - p lies in the row space: the projection is orthogonal.
+        let dense = a.to_dense();
+        let diff = DVector::from_vec(v.clone()) - DVector::from_column_slice(&p);
+        let y = (&dense * dense.transpose()).lu().solve(&(&dense * &diff)).unwrap();
+        assert!((dense.tr_mul(&y) - &diff).amax() < 1e-10);
+        // Minimum-norm correction and multipliers against the dense formulas.
+        let c: Vec<f64> = (0..r - 1).map(|i| i as f64 - 2.0).collect();
+        let mut correction = vec![0.0; n];
+        normal.min_norm_correction(&a, &c, &mut correction, &mut rows);
+        let mut ac = vec![0.0; r];
+        a.mul_vec(&correction, &mut ac);
+        for (i, v) in ac.iter().enumerate() {
+            let target = if i < c.len() { -c[i] } else { 0.0 };
+            assert!((v - target).abs() < 1e-10);
+        }
+        let mut y = vec![0.0; r];
+        assert!(normal.multipliers(&a, &v, &mut y));
+        let mut stationarity = v.clone();
+        a.tr_mul_vec_add(&y, 1.0, &mut stationarity);
+        let mut check = vec![0.0; r];
+        a.mul_vec(&stationarity, &mut check);
+        assert!(check.iter().all(|x| x.abs() < 1e-10));
+    }
+}

@@ -1,0 +1,590 @@
+//! The sparse shapes the solver works with, and their factorizations.
+//!
+//! * [`RowWindows`]: a matrix whose every row is nonzero only on one contiguous window of
+//!   columns (a constraint of the PH model touches three coefficient pairs, or the run of
+//!   segments between two seen knots).
+//! * [`SymmetricBand`]: a symmetric matrix with `b` sub-diagonals, lower band stored, and
+//!   [`BandCholesky`], its `L L^T` factorization in `O(n b^2)`.
+//! * [`BandLu`]: a general band matrix and its LU factorization with partial pivoting
+//!   (LAPACK's `gbtf2` scheme: pivoting widens the upper band by `kl`), for indefinite KKT
+//!   systems.
+//!
+//! Every buffer is sized once and reused: no method allocates after construction unless a
+//! larger shape is asked for.
+
+use nalgebra::DMatrix;
+
+/// Where symmetric updates go: a dense matrix or a [`SymmetricBand`].
+///
+/// Callers pass both triangles of a symmetric update (`(i, j)` and `(j, i)`); a dense matrix
+/// stores both, a band keeps the lower one.
+pub trait SymmetricSink {
+    /// Adds `value` at `(i, j)`.
+    fn add_entry(&mut self, i: usize, j: usize, value: f64);
+}
+
+impl SymmetricSink for DMatrix<f64> {
+    fn add_entry(&mut self, i: usize, j: usize, value: f64) {
+        self[(i, j)] += value;
+    }
+}
+
+/// Rows nonzero only on a contiguous window of columns each.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RowWindows {
+    ncols: usize,
+    starts: Vec<usize>,
+    lens: Vec<usize>,
+    offsets: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl RowWindows {
+    /// Zero rows on the windows `(start, len)`, for `ncols` columns.
+    ///
+    /// # Panics
+    /// If a window reaches past `ncols`.
+    pub fn new(ncols: usize, windows: impl IntoIterator<Item = (usize, usize)>) -> Self {
+        let mut out = Self {
+            ncols,
+            starts: Vec::new(),
+            lens: Vec::new(),
+            offsets: Vec::new(),
+            values: Vec::new(),
+        };
+        for (start, len) in windows {
+            assert!(start + len <= ncols, "window {start}+{len} past {ncols}");
+            out.starts.push(start);
+            out.lens.push(len);
+            out.offsets.push(out.values.len());
+            out.values.resize(out.values.len() + len, 0.0);
+        }
+        out
+    }
+
+    /// Number of rows.
+    pub fn nrows(&self) -> usize {
+        self.starts.len()
+    }
+
+    /// Number of columns.
+    pub fn ncols(&self) -> usize {
+        self.ncols
+    }
+
+    /// First column and values of row `row`.
+    pub fn window(&self, row: usize) -> (usize, &[f64]) {
+        let o = self.offsets[row];
+        (self.starts[row], &self.values[o..o + self.lens[row]])
+    }
+
+    /// First column and mutable values of row `row`.
+    pub fn window_mut(&mut self, row: usize) -> (usize, &mut [f64]) {
+        let o = self.offsets[row];
+        (self.starts[row], &mut self.values[o..o + self.lens[row]])
+    }
+
+    /// Moves row `row`'s window to begin at `start` (same length).
+    ///
+    /// # Panics
+    /// If the window would reach past the last column.
+    pub fn set_start(&mut self, row: usize, start: usize) {
+        assert!(start + self.lens[row] <= self.ncols, "window past the last column");
+        self.starts[row] = start;
+    }
+
+    /// Sets every stored value to `value`.
+    pub fn fill(&mut self, value: f64) {
+        self.values.fill(value);
+    }
+
+    /// Adds `value` at `(row, col)`, a column inside the row's window.
+    pub fn add(&mut self, row: usize, col: usize, value: f64) {
+        let start = self.starts[row];
+        debug_assert!(col >= start && col < start + self.lens[row]);
+        self.values[self.offsets[row] + col - start] += value;
+    }
+
+    /// `out = self * x`.
+    pub fn mul_vec(&self, x: &[f64], out: &mut [f64]) {
+        for (row, o) in out.iter_mut().enumerate() {
+            let (start, w) = self.window(row);
+            *o = dot(w, &x[start..start + w.len()]);
+        }
+    }
+
+    /// `out += scale * self^T y`.
+    pub fn tr_mul_vec_add(&self, y: &[f64], scale: f64, out: &mut [f64]) {
+        for (row, &yr) in y.iter().enumerate() {
+            let (start, w) = self.window(row);
+            let s = scale * yr;
+            for (o, v) in out[start..start + w.len()].iter_mut().zip(w) {
+                *o += s * v;
+            }
+        }
+    }
+
+    /// The Frobenius norm.
+    pub fn frobenius_norm(&self) -> f64 {
+        dot(&self.values, &self.values).sqrt()
+    }
+
+    /// The largest window length (0 without rows).
+    pub fn max_window(&self) -> usize {
+        self.lens.iter().copied().max().unwrap_or(0)
+    }
+
+    /// `band += scale * self^T self`; the band must be at least `max_window() - 1` wide.
+    pub fn add_gram_to(&self, scale: f64, band: &mut SymmetricBand) {
+        for row in 0..self.nrows() {
+            let (start, w) = self.window(row);
+            for (i, &wi) in w.iter().enumerate() {
+                if wi == 0.0 {
+                    continue;
+                }
+                for (j, &wj) in w.iter().enumerate().take(i + 1) {
+                    band.add_lower(start + i, start + j, scale * wi * wj);
+                }
+            }
+        }
+    }
+
+    /// Copies rows `0..other.nrows()` of `other` (same window lengths) into rows
+    /// `first..` of `self`, windows included.
+    pub fn copy_rows_from(&mut self, other: &RowWindows, first: usize) {
+        for row in 0..other.nrows() {
+            let (start, w) = other.window(row);
+            debug_assert_eq!(w.len(), self.lens[first + row]);
+            self.starts[first + row] = start;
+            let o = self.offsets[first + row];
+            self.values[o..o + w.len()].copy_from_slice(w);
+        }
+    }
+
+    /// The dense matrix.
+    pub fn to_dense(&self) -> DMatrix<f64> {
+        let mut out = DMatrix::zeros(self.nrows(), self.ncols);
+        for row in 0..self.nrows() {
+            let (start, w) = self.window(row);
+            for (j, v) in w.iter().enumerate() {
+                out[(row, start + j)] = *v;
+            }
+        }
+        out
+    }
+}
+
+/// `a . b`.
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// A symmetric `n x n` matrix with `bandwidth` sub-diagonals (lower band stored by columns).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SymmetricBand {
+    n: usize,
+    bandwidth: usize,
+    data: Vec<f64>,
+}
+
+impl SymmetricBand {
+    /// The zero matrix.
+    pub fn zeros(n: usize, bandwidth: usize) -> Self {
+        let bandwidth = bandwidth.min(n.saturating_sub(1));
+        Self {
+            n,
+            bandwidth,
+            data: vec![0.0; n * (bandwidth + 1)],
+        }
+    }
+
+    /// Dimension.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Sub-diagonals stored.
+    pub fn bandwidth(&self) -> usize {
+        self.bandwidth
+    }
+
+    fn index(&self, i: usize, j: usize) -> usize {
+        debug_assert!(i >= j && i - j <= self.bandwidth, "({i}, {j}) outside the band");
+        j * (self.bandwidth + 1) + (i - j)
+    }
+
+    /// Sets every entry to zero.
+    pub fn clear(&mut self) {
+        self.data.fill(0.0);
+    }
+
+    /// Entry `(i, j)` (zero outside the band).
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let (i, j) = if i >= j { (i, j) } else { (j, i) };
+        if i - j > self.bandwidth {
+            0.0
+        } else {
+            self.data[self.index(i, j)]
+        }
+    }
+
+    /// Adds `value` at `(i, j)` and, by symmetry, `(j, i)`, for `i >= j`.
+    pub fn add_lower(&mut self, i: usize, j: usize, value: f64) {
+        let k = self.index(i, j);
+        self.data[k] += value;
+    }
+
+    /// `out += scale * self * x`.
+    pub fn mul_vec_add(&self, x: &[f64], scale: f64, out: &mut [f64]) {
+        let b = self.bandwidth;
+        for j in 0..self.n {
+            let column = &self.data[j * (b + 1)..(j + 1) * (b + 1)];
+            let xj = scale * x[j];
+            out[j] += column[0] * xj;
+            let mut below = 0.0;
+            for (d, &v) in column.iter().enumerate().skip(1) {
+                let i = j + d;
+                if i >= self.n {
+                    break;
+                }
+                out[i] += v * xj;
+                below += v * x[i];
+            }
+            out[j] += scale * below;
+        }
+    }
+
+    /// The largest absolute entry.
+    pub fn amax(&self) -> f64 {
+        self.data.iter().fold(0.0, |m, v| m.max(v.abs()))
+    }
+
+    /// The largest diagonal entry.
+    pub fn max_diagonal(&self) -> f64 {
+        (0..self.n).fold(f64::NEG_INFINITY, |m, i| m.max(self.data[self.index(i, i)]))
+    }
+
+    /// The dense matrix.
+    pub fn to_dense(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(self.n, self.n, |i, j| self.get(i, j))
+    }
+}
+
+impl SymmetricSink for SymmetricBand {
+    fn add_entry(&mut self, i: usize, j: usize, value: f64) {
+        if i >= j {
+            self.add_lower(i, j, value);
+        }
+    }
+}
+
+/// The Cholesky factor `L` of a [`SymmetricBand`] (plus a diagonal shift), same band.
+#[derive(Clone, Debug, Default)]
+pub struct BandCholesky {
+    factor: Option<SymmetricBand>,
+    ok: bool,
+}
+
+impl BandCholesky {
+    /// Factors `matrix + shift I`; `false` if it is not positive definite. Reuses the buffer
+    /// when the shape is unchanged.
+    pub fn factor(&mut self, matrix: &SymmetricBand, shift: f64) -> bool {
+        let l = match &mut self.factor {
+            Some(l) if l.n == matrix.n && l.bandwidth == matrix.bandwidth => {
+                l.data.copy_from_slice(&matrix.data);
+                l
+            }
+            slot => slot.insert(matrix.clone()),
+        };
+        let (n, b) = (l.n, l.bandwidth);
+        let stride = b + 1;
+        self.ok = true;
+        for j in 0..n {
+            // L_jj = sqrt(a_jj - sum_k L_jk^2), k in max(0, j - b)..j.
+            let mut d = l.data[j * stride] + shift;
+            for k in j.saturating_sub(b)..j {
+                let v = l.data[k * stride + (j - k)];
+                d -= v * v;
+            }
+            if !(d > 0.0 && d.is_finite()) {
+                self.ok = false;
+                return false;
+            }
+            let d = d.sqrt();
+            l.data[j * stride] = d;
+            for i in j + 1..(j + b + 1).min(n) {
+                // L_ij = (a_ij - sum_k L_ik L_jk) / L_jj, k in max(0, i - b)..j.
+                let mut s = l.data[j * stride + (i - j)];
+                for k in i.saturating_sub(b)..j {
+                    s -= l.data[k * stride + (i - k)] * l.data[k * stride + (j - k)];
+                }
+                l.data[j * stride + (i - j)] = s / d;
+            }
+        }
+        true
+    }
+
+    /// Whether the last factorization succeeded.
+    pub fn is_ok(&self) -> bool {
+        self.ok
+    }
+
+    /// Solves `(matrix + shift I) y = rhs` in place.
+    ///
+    /// # Panics
+    /// If the last factorization failed.
+    pub fn solve_in_place(&self, rhs: &mut [f64]) {
+        assert!(self.ok, "solve with a failed Cholesky factorization");
+        let l = self.factor.as_ref().expect("factored");
+        let (n, b) = (l.n, l.bandwidth);
+        let stride = b + 1;
+        for j in 0..n {
+            let y = rhs[j] / l.data[j * stride];
+            rhs[j] = y;
+            for i in j + 1..(j + b + 1).min(n) {
+                rhs[i] -= l.data[j * stride + (i - j)] * y;
+            }
+        }
+        for j in (0..n).rev() {
+            let mut s = rhs[j];
+            for i in j + 1..(j + b + 1).min(n) {
+                s -= l.data[j * stride + (i - j)] * rhs[i];
+            }
+            rhs[j] = s / l.data[j * stride];
+        }
+    }
+}
+
+/// A general band matrix (`kl` sub- and `ku` super-diagonals) and its LU factorization with
+/// partial pivoting.
+#[derive(Clone, Debug, Default)]
+pub struct BandLu {
+    n: usize,
+    kl: usize,
+    ku: usize,
+    /// Row `i`, columns `i - kl ..= i + ku + kl` (room for the fill of pivoting).
+    data: Vec<f64>,
+    /// The multipliers of column `k`, rows `k + 1 ..= k + kl`.
+    multipliers: Vec<f64>,
+    pivots: Vec<usize>,
+    ok: bool,
+}
+
+impl BandLu {
+    /// Resets to the zero `n x n` matrix with bands `kl`, `ku` (reusing the buffers).
+    pub fn reset(&mut self, n: usize, kl: usize, ku: usize) {
+        self.n = n;
+        self.kl = kl.min(n.saturating_sub(1));
+        self.ku = ku.min(n.saturating_sub(1));
+        let width = self.width();
+        self.data.clear();
+        self.data.resize(n * width, 0.0);
+        self.multipliers.clear();
+        self.multipliers.resize(n * self.kl, 0.0);
+        self.pivots.clear();
+        self.pivots.resize(n, 0);
+        self.ok = false;
+    }
+
+    fn width(&self) -> usize {
+        2 * self.kl + self.ku + 1
+    }
+
+    fn at(&self, i: usize, j: usize) -> usize {
+        debug_assert!(j + self.kl >= i && j <= i + self.ku + self.kl);
+        i * self.width() + (j + self.kl - i)
+    }
+
+    /// Adds `value` at `(i, j)`, inside the band.
+    ///
+    /// # Panics
+    /// In debug builds, outside the band.
+    pub fn add(&mut self, i: usize, j: usize, value: f64) {
+        debug_assert!(
+            j + self.kl >= i && j <= i + self.ku,
+            "({i}, {j}) outside the band"
+        );
+        let k = self.at(i, j);
+        self.data[k] += value;
+    }
+
+    /// Factors in place; `false` on an exactly zero pivot or a non-finite value.
+    pub fn factor(&mut self) -> bool {
+        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        self.ok = false;
+        for k in 0..n {
+            let last_row = (k + kl).min(n - 1);
+            let last_col = (k + ku + kl).min(n - 1);
+            let mut pivot = k;
+            let mut best = self.data[self.at(k, k)].abs();
+            for i in k + 1..=last_row {
+                let v = self.data[self.at(i, k)].abs();
+                if v > best {
+                    best = v;
+                    pivot = i;
+                }
+            }
+            self.pivots[k] = pivot;
+            if !(best > 0.0 && best.is_finite()) {
+                return false;
+            }
+            if pivot != k {
+                for j in k..=last_col {
+                    let (a, b) = (self.at(k, j), self.at(pivot, j));
+                    self.data.swap(a, b);
+                }
+            }
+            let diagonal = self.data[self.at(k, k)];
+            for i in k + 1..=last_row {
+                let m = self.data[self.at(i, k)] / diagonal;
+                self.multipliers[k * kl + (i - k - 1)] = m;
+                if m == 0.0 {
+                    continue;
+                }
+                let (row_k, row_i) = (self.at(k, k + 1), self.at(i, k + 1));
+                let count = last_col - k;
+                for d in 0..count {
+                    self.data[row_i + d] -= m * self.data[row_k + d];
+                }
+            }
+        }
+        self.ok = true;
+        true
+    }
+
+    /// Solves `A x = rhs` in place with the last factorization.
+    ///
+    /// # Panics
+    /// If the last factorization failed.
+    pub fn solve_in_place(&self, rhs: &mut [f64]) {
+        assert!(self.ok, "solve with a failed LU factorization");
+        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        for k in 0..n {
+            rhs.swap(k, self.pivots[k]);
+            let b = rhs[k];
+            for i in k + 1..=(k + kl).min(n - 1) {
+                rhs[i] -= self.multipliers[k * kl + (i - k - 1)] * b;
+            }
+        }
+        for k in (0..n).rev() {
+            let mut s = rhs[k];
+            for j in k + 1..=(k + ku + kl).min(n - 1) {
+                s -= self.data[self.at(k, j)] * rhs[j];
+            }
+            rhs[k] = s / self.data[self.at(k, k)];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DVector;
+    use rand::{Rng, SeedableRng};
+
+    fn rng(seed: u64) -> rand::rngs::StdRng {
+        rand::rngs::StdRng::seed_from_u64(seed)
+    }
+
+    #[test]
+    fn row_windows_products_match_the_dense_matrix() {
+        let mut r = rng(1);
+        let mut a = RowWindows::new(9, [(0, 3), (2, 4), (5, 4), (1, 1)]);
+        for row in 0..a.nrows() {
+            for v in a.window_mut(row).1 {
+                *v = r.gen_range(-1.0..1.0);
+            }
+        }
+        let dense = a.to_dense();
+        let x: Vec<f64> = (0..9).map(|_| r.gen_range(-1.0..1.0)).collect();
+        let y: Vec<f64> = (0..4).map(|_| r.gen_range(-1.0..1.0)).collect();
+        let mut ax = vec![0.0; 4];
+        a.mul_vec(&x, &mut ax);
+        let expected = &dense * DVector::from_column_slice(&x);
+        assert!((DVector::from_vec(ax) - expected).amax() < 1e-14);
+        let mut aty = vec![1.0; 9];
+        a.tr_mul_vec_add(&y, 2.0, &mut aty);
+        let expected = dense.tr_mul(&DVector::from_column_slice(&y)) * 2.0 + DVector::repeat(9, 1.0);
+        assert!((DVector::from_vec(aty) - expected).amax() < 1e-14);
+        let mut gram = SymmetricBand::zeros(9, a.max_window() - 1);
+        a.add_gram_to(0.5, &mut gram);
+        assert!((gram.to_dense() - dense.tr_mul(&dense) * 0.5).amax() < 1e-14);
+        assert!((a.frobenius_norm() - dense.norm()).abs() < 1e-14);
+    }
+
+    fn random_band(n: usize, b: usize, seed: u64) -> SymmetricBand {
+        let mut r = rng(seed);
+        let mut m = SymmetricBand::zeros(n, b);
+        for j in 0..n {
+            for i in j..(j + b + 1).min(n) {
+                m.add_lower(i, j, r.gen_range(-1.0..1.0));
+            }
+            // Diagonally dominant: positive definite.
+            m.add_lower(j, j, 2.0 * (b as f64 + 1.0));
+        }
+        m
+    }
+
+    #[test]
+    fn band_products_and_cholesky_match_dense_algebra() {
+        for (n, b) in [(1, 0), (7, 2), (12, 11), (30, 5)] {
+            let m = random_band(n, b, n as u64);
+            let dense = m.to_dense();
+            assert_eq!(dense, dense.transpose());
+            let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+            let mut out = vec![0.0; n];
+            m.mul_vec_add(&x, 1.5, &mut out);
+            let expected = &dense * DVector::from_column_slice(&x) * 1.5;
+            assert!((DVector::from_vec(out) - expected).amax() < 1e-12);
+
+            let mut chol = BandCholesky::default();
+            assert!(chol.factor(&m, 0.25));
+            let mut y = x.clone();
+            chol.solve_in_place(&mut y);
+            let shifted = &dense + DMatrix::identity(n, n) * 0.25;
+            let residual = &shifted * DVector::from_vec(y) - DVector::from_column_slice(&x);
+            assert!(residual.amax() < 1e-12, "n={n} b={b}");
+        }
+        let mut indefinite = SymmetricBand::zeros(2, 1);
+        indefinite.add_lower(0, 0, 1.0);
+        indefinite.add_lower(1, 0, 2.0);
+        indefinite.add_lower(1, 1, 1.0);
+        assert!(!BandCholesky::default().factor(&indefinite, 0.0));
+    }
+
+    #[test]
+    fn band_lu_solves_indefinite_systems_that_need_pivoting() {
+        for (n, kl, ku, seed) in [(1, 0, 0, 1), (6, 1, 2, 2), (20, 4, 3, 3), (15, 14, 14, 4)] {
+            let mut r = rng(seed);
+            let mut lu = BandLu::default();
+            lu.reset(n, kl, ku);
+            let mut dense = DMatrix::zeros(n, n);
+            for i in 0..n {
+                for j in i.saturating_sub(kl)..(i + ku + 1).min(n) {
+                    // Zero diagonal: a KKT-like matrix that fails without pivoting.
+                    let v = if i == j { 0.0 } else { r.gen_range(-1.0..1.0) };
+                    lu.add(i, j, v);
+                    dense[(i, j)] = v;
+                }
+            }
+            if n == 1 {
+                lu.add(0, 0, 3.0);
+                dense[(0, 0)] = 3.0;
+            }
+            let rhs: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
+            let expected = dense.clone().lu().solve(&DVector::from_column_slice(&rhs));
+            assert!(lu.factor(), "n={n}");
+            let mut x = rhs.clone();
+            lu.solve_in_place(&mut x);
+            let residual = &dense * DVector::from_column_slice(&x) - DVector::from_vec(rhs);
+            assert!(residual.amax() < 1e-10, "n={n} kl={kl} ku={ku}: {residual}");
+            if let Some(e) = expected {
+                assert!((DVector::from_vec(x) - e).amax() < 1e-8);
+            }
+        }
+        let mut singular = BandLu::default();
+        singular.reset(2, 1, 1);
+        singular.add(0, 1, 1.0);
+        assert!(!singular.factor());
+    }
+}
