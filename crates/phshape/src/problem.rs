@@ -256,7 +256,10 @@ fn push_whitened(
     for (c, g) in row.iter().enumerate() {
         jacobian[(i, c)] = *g;
     }
-    out.push((r.sensor.expect("a sensor's residual"), scale * r.form.value(x)));
+    out.push((
+        r.sensor.expect("a sensor's residual"),
+        scale * r.form.value(x),
+    ));
 }
 
 /// The camera markers of the noise-aware estimate, as a chain.
@@ -406,18 +409,18 @@ impl Markers {
         let windows = self
             .links
             .iter()
-            .flat_map(|(_, forms)| {
-                forms[..self.axes]
-                    .iter()
-                    .map(|f| (f.offset(), f.len()))
-            })
+            .flat_map(|(_, forms)| forms[..self.axes].iter().map(|f| (f.offset(), f.len())))
             .collect();
         Chain::new(n, windows, self.axes)
     }
 
     /// Widest link window.
     fn max_window(&self) -> usize {
-        self.links.iter().map(|(_, f)| f[0].len()).max().unwrap_or(0)
+        self.links
+            .iter()
+            .map(|(_, f)| f[0].len())
+            .max()
+            .unwrap_or(0)
     }
 }
 

@@ -255,12 +255,7 @@ impl LocalQuadratic {
 
     /// `hess += scale * grad q grad q^T` on the window (the Gauss-Newton part of the Hessian
     /// of `q^2 / 2`).
-    pub fn add_gradient_outer_product(
-        &self,
-        x: &[f64],
-        scale: f64,
-        hess: &mut impl SymmetricSink,
-    ) {
+    pub fn add_gradient_outer_product(&self, x: &[f64], scale: f64, hess: &mut impl SymmetricSink) {
         let active = &self.nonzeros().active;
         self.with_window_gradient(x, |gradient| {
             for &i in active {

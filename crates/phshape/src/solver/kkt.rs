@@ -411,7 +411,10 @@ mod tests {
             let mut t = vec![0.0; n];
             assert!(lifted.solve(&rhs, &mut t));
             let error = (DVector::from_vec(t) - expected.rows(0, n)).amax();
-            assert!(error < 1e-9 * expected.amax().max(1.0), "blocks {blocks}: {error}");
+            assert!(
+                error < 1e-9 * expected.amax().max(1.0),
+                "blocks {blocks}: {error}"
+            );
             // The band does not grow with the number of blocks.
             assert!(lifted.bandwidth <= 40, "bandwidth {}", lifted.bandwidth);
         }
@@ -433,7 +436,10 @@ mod tests {
         // v - p lies in the row space: the projection is orthogonal.
         let dense = a.to_dense();
         let diff = DVector::from_vec(v.clone()) - DVector::from_column_slice(&p);
-        let y = (&dense * dense.transpose()).lu().solve(&(&dense * &diff)).unwrap();
+        let y = (&dense * dense.transpose())
+            .lu()
+            .solve(&(&dense * &diff))
+            .unwrap();
         assert!((dense.tr_mul(&y) - &diff).amax() < 1e-10);
         // Minimum-norm correction and multipliers against the dense formulas.
         let c: Vec<f64> = (0..r - 1).map(|i| i as f64 - 2.0).collect();

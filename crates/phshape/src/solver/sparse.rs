@@ -89,7 +89,10 @@ impl RowWindows {
     /// # Panics
     /// If the window would reach past the last column.
     pub fn set_start(&mut self, row: usize, start: usize) {
-        assert!(start + self.lens[row] <= self.ncols, "window past the last column");
+        assert!(
+            start + self.lens[row] <= self.ncols,
+            "window past the last column"
+        );
         self.starts[row] = start;
     }
 
@@ -209,7 +212,10 @@ impl SymmetricBand {
     }
 
     fn index(&self, i: usize, j: usize) -> usize {
-        debug_assert!(i >= j && i - j <= self.bandwidth, "({i}, {j}) outside the band");
+        debug_assert!(
+            i >= j && i - j <= self.bandwidth,
+            "({i}, {j}) outside the band"
+        );
         j * (self.bandwidth + 1) + (i - j)
     }
 
@@ -504,7 +510,8 @@ mod tests {
         assert!((DVector::from_vec(ax) - expected).amax() < 1e-14);
         let mut aty = vec![1.0; 9];
         a.tr_mul_vec_add(&y, 2.0, &mut aty);
-        let expected = dense.tr_mul(&DVector::from_column_slice(&y)) * 2.0 + DVector::repeat(9, 1.0);
+        let expected =
+            dense.tr_mul(&DVector::from_column_slice(&y)) * 2.0 + DVector::repeat(9, 1.0);
         assert!((DVector::from_vec(aty) - expected).amax() < 1e-14);
         let mut gram = SymmetricBand::zeros(9, a.max_window() - 1);
         a.add_gram_to(0.5, &mut gram);

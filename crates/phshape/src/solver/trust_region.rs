@@ -149,7 +149,10 @@ impl SolverWorkspace {
             && self.constraints.len() == problem.num_constraints()
             && self.gauge_rows.nrows() == problem.num_gauge_rows()
             && self.hessian.chain.rows().nrows() == problem.num_chain_rows()
-            && self.hessian.band.bandwidth() >= problem.hessian_bandwidth().min(self.x.len().saturating_sub(1))
+            && self.hessian.band.bandwidth()
+                >= problem
+                    .hessian_bandwidth()
+                    .min(self.x.len().saturating_sub(1))
     }
 
     /// The final iterate of the last solve.
@@ -222,10 +225,8 @@ fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
     // Steepest descent of |c + J v|^2 / 2 and its Cauchy point.
     let steepest = &mut vec.spare;
     steepest.fill(0.0);
-    ws.jacobian
-        .tr_mul_vec_add(&ws.constraints, 1.0, steepest);
-    ws.jacobian
-        .mul_vec(steepest, &mut ws.constraint_scratch);
+    ws.jacobian.tr_mul_vec_add(&ws.constraints, 1.0, steepest);
+    ws.jacobian.mul_vec(steepest, &mut ws.constraint_scratch);
     let denominator = dot(&ws.constraint_scratch, &ws.constraint_scratch);
     if denominator == 0.0 {
         vec.v.fill(0.0);
@@ -266,8 +267,12 @@ fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
 }
 
 /// The Newton step of `min r0^T t + t^T W t / 2` on the null space of `A` (the lifted KKT
-/// system), into `ws.vectors.t`, when it lies within `radius` and the curvature along it is
-/// positive (the common case near a solution); `false` otherwise, for Steihaug's method.
+/// system), into `ws.vectors.t`, when the curvature along it is positive (the common case
+/// near a solution); `false` otherwise, for Steihaug's method.
+///
+/// A Newton step longer than `radius` is cut back along the dogleg from the null-space
+/// Cauchy point: along a flat valley the Newton step is long and the Cauchy point short, and
+/// truncated conjugate gradients would crawl (hundreds of short steps at N = 50).
 fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
     if !ws.kkt.factor(&ws.hessian, &ws.rows) {
         return false;
@@ -286,7 +291,47 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
     // to matter (near convergence) the sign is roundoff, and Steihaug would find the same.
     let negligible = t_norm <= 1e-9 * (1.0 + radius);
     let descent = dot(&vec.linear, &vec.t) < 0.0 || negligible;
-    descent && curvature > 0.0 && t_norm <= radius
+    if !(descent && curvature > 0.0) {
+        return false;
+    }
+    if t_norm <= radius {
+        return true;
+    }
+    // The Cauchy point: steepest descent of the model within the null space.
+    ws.normal.project(
+        &ws.rows,
+        &vec.linear,
+        &mut vec.residual,
+        &mut ws.row_scratch,
+    );
+    ws.hessian.mul_vec(&vec.residual, &mut vec.product);
+    let (rr, rwr) = (
+        dot(&vec.residual, &vec.residual),
+        dot(&vec.residual, &vec.product),
+    );
+    if !(rwr > 0.0 && rr > 0.0) {
+        return false;
+    }
+    let cauchy_scale = -rr / rwr;
+    let cauchy_norm = cauchy_scale.abs() * rr.sqrt();
+    if cauchy_norm >= radius {
+        let s = cauchy_scale * radius / cauchy_norm;
+        for (t, r) in vec.t.iter_mut().zip(&vec.residual) {
+            *t = s * r;
+        }
+        return true;
+    }
+    for ((diff, t), r) in vec.direction.iter_mut().zip(&vec.t).zip(&vec.residual) {
+        *diff = t - cauchy_scale * r;
+    }
+    for (c, r) in vec.projected.iter_mut().zip(&vec.residual) {
+        *c = cauchy_scale * r;
+    }
+    let s = to_boundary(&vec.projected, &vec.direction, radius);
+    for ((t, c), diff) in vec.t.iter_mut().zip(&vec.projected).zip(&vec.direction) {
+        *t = c + s * diff;
+    }
+    true
 }
 
 /// Steihaug's projected CG for `min r0^T t + t^T W t / 2` on the null space within `radius`,
@@ -301,8 +346,12 @@ fn tangential_step(ws: &mut SolverWorkspace, radius: f64) {
     // The residual is kept projected (Gould, Hribar and Nocedal's residual update): its
     // range-space part is irrelevant to a null-space step and would otherwise swamp the
     // projected residual in roundoff.
-    ws.normal
-        .project(&ws.rows, &vec.linear, &mut vec.residual, &mut ws.row_scratch);
+    ws.normal.project(
+        &ws.rows,
+        &vec.linear,
+        &mut vec.residual,
+        &mut ws.row_scratch,
+    );
     let mut rz = dot(&vec.residual, &vec.residual);
     if rz == 0.0 {
         return;
@@ -343,8 +392,12 @@ fn tangential_step(ws: &mut SolverWorkspace, radius: f64) {
         for (r, wp) in vec.residual.iter_mut().zip(&vec.product) {
             *r += alpha * wp;
         }
-        ws.normal
-            .project(&ws.rows, &vec.residual, &mut vec.projected, &mut ws.row_scratch);
+        ws.normal.project(
+            &ws.rows,
+            &vec.residual,
+            &mut vec.projected,
+            &mut ws.row_scratch,
+        );
         std::mem::swap(&mut vec.residual, &mut vec.projected);
         let rz_next = dot(&vec.residual, &vec.residual);
         if rz_next <= tolerance {
@@ -536,8 +589,7 @@ pub fn solve<P: Problem>(
             let jtc = &mut ws.vectors.spare;
             jtc.fill(0.0);
             ws.jacobian.tr_mul_vec_add(&ws.constraints, 1.0, jtc);
-            norm(jtc)
-                <= STATIONARY_VIOLATION * ws.jacobian.frobenius_norm() * norm(&ws.constraints)
+            norm(jtc) <= STATIONARY_VIOLATION * ws.jacobian.frobenius_norm() * norm(&ws.constraints)
         };
         let infeasible = violation > options.constraint_tolerance;
         if infeasible
