@@ -395,11 +395,10 @@ impl Markers {
         chain.weights_mut().fill(self.weight);
         let rows = chain.rows_mut();
         for (l, (_, forms)) in self.links.iter().enumerate() {
-            for axis in 0..self.axes {
-                let row = self.axes * l + axis;
-                let (start, window) = rows.window_mut(row);
+            for (axis, form) in forms.iter().take(self.axes).enumerate() {
+                let (start, window) = rows.window_mut(self.axes * l + axis);
                 window.fill(0.0);
-                forms[axis].add_gradient_to_window(x, 1.0, start, window);
+                form.add_gradient_to_window(x, 1.0, start, window);
             }
         }
     }

@@ -31,11 +31,7 @@ impl Chain {
     /// If the rows do not split into whole groups.
     pub fn new(ncols: usize, windows: Vec<(usize, usize)>, group_size: usize) -> Self {
         let rows = RowWindows::new(ncols, windows);
-        let groups = if group_size == 0 {
-            0
-        } else {
-            rows.nrows() / group_size
-        };
+        let groups = rows.nrows().checked_div(group_size).unwrap_or(0);
         assert_eq!(groups * group_size, rows.nrows(), "rows in whole groups");
         Self {
             scratch: RefCell::new(vec![0.0; rows.nrows()]),

@@ -370,7 +370,7 @@ mod tests {
         }
         let groups = blocks - 2;
         let windows: Vec<(usize, usize)> = (0..groups)
-            .flat_map(|l| std::iter::repeat((4 * l, 12)).take(3))
+            .flat_map(|l| std::iter::repeat_n((4 * l, 12), 3))
             .collect();
         let mut chain = Chain::new(n, windows, 3);
         for k in 0..chain.rows().nrows() {

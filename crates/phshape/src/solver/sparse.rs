@@ -345,18 +345,19 @@ impl BandCholesky {
         let (n, b) = (l.n, l.bandwidth);
         let stride = b + 1;
         for j in 0..n {
-            let y = rhs[j] / l.data[j * stride];
+            let column = &l.data[j * stride..(j + 1) * stride];
+            let y = rhs[j] / column[0];
             rhs[j] = y;
-            for i in j + 1..(j + b + 1).min(n) {
-                rhs[i] -= l.data[j * stride + (i - j)] * y;
+            let below = &mut rhs[j + 1..(j + b + 1).min(n)];
+            for (r, v) in below.iter_mut().zip(&column[1..]) {
+                *r -= v * y;
             }
         }
         for j in (0..n).rev() {
-            let mut s = rhs[j];
-            for i in j + 1..(j + b + 1).min(n) {
-                s -= l.data[j * stride + (i - j)] * rhs[i];
-            }
-            rhs[j] = s / l.data[j * stride];
+            let column = &l.data[j * stride..(j + 1) * stride];
+            let below = &rhs[j + 1..(j + b + 1).min(n)];
+            let s = rhs[j] - dot(below, &column[1..]);
+            rhs[j] = s / column[0];
         }
     }
 }
@@ -468,16 +469,17 @@ impl BandLu {
         for k in 0..n {
             rhs.swap(k, self.pivots[k]);
             let b = rhs[k];
-            for i in k + 1..=(k + kl).min(n - 1) {
-                rhs[i] -= self.multipliers[k * kl + (i - k - 1)] * b;
+            let below = &mut rhs[k + 1..=(k + kl).min(n - 1)];
+            let multipliers = &self.multipliers[k * kl..(k + 1) * kl];
+            for (r, m) in below.iter_mut().zip(multipliers) {
+                *r -= m * b;
             }
         }
         for k in (0..n).rev() {
-            let mut s = rhs[k];
-            for j in k + 1..=(k + ku + kl).min(n - 1) {
-                s -= self.data[self.at(k, j)] * rhs[j];
-            }
-            rhs[k] = s / self.data[self.at(k, k)];
+            let last = (k + ku + kl).min(n - 1);
+            let row = &self.data[self.at(k, k)..=self.at(k, last)];
+            let s = rhs[k] - dot(&row[1..], &rhs[k + 1..=last]);
+            rhs[k] = s / row[0];
         }
     }
 }
