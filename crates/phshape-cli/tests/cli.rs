@@ -602,10 +602,21 @@ fn the_exact_reconstruction_matches_its_golden_output() {
     // along flat directions, so a different path to the same solution (roundoff across
     // machines, or a change of step, as the Newton-step acceptance of the speed issue moved
     // the tip by 1.4e-6 mm) stays within 1e-5.
+    // The case is over-determined (13 equations, 10 unknowns: reported infeasible), so the
+    // solve stops at a stationary point of the violation, and the energy varies along its
+    // flat directions: a change of the step (the banded solver's dogleg) moved it by 3e-5
+    // relative while the shape moved by 5e-7 mm. It is compared at 1e-4.
+    let cost = |v: &Value| v["report"]["cost"].as_f64().unwrap();
+    let (golden_cost, actual_cost) = (cost(&golden), cost(&actual));
+    assert!(
+        (golden_cost - actual_cost).abs() <= 1e-4 * golden_cost,
+        "cost {actual_cost} vs golden {golden_cost}"
+    );
     let strip = |mut v: Value| {
         let report = v["report"].as_object_mut().unwrap();
         report.remove("solve_time_us");
         report.remove("iterations");
+        report.remove("cost");
         v
     };
     assert_close(&strip(golden), &strip(actual), 1e-5, "");

@@ -70,6 +70,17 @@ pub enum Error {
         /// The offending z value.
         z: f64,
     },
+    /// A frame given to a [`crate::Tracker`] does not match the frames it was built for.
+    #[error("the frame's {what} differ from the tracker's: build a new tracker for the new sensor layout")]
+    FrameMismatch {
+        /// What differs: `"segment lengths"`, `"seen markers"` or `"measured tangents"`.
+        what: &'static str,
+    },
+    /// The tracker was asked for an estimator it does not run.
+    #[error(
+        "the tracker runs the noise-aware estimate only; reconstruct each frame for the exact one"
+    )]
+    TrackerNeedsNoiseAware,
     /// In exact mode, two seen knots are farther apart than the backbone between them.
     #[error(
         "segment{} {}: the measured chord from knot {} to knot {} is {chord_mm:.4} mm, longer than the {length_mm:.4} mm of backbone between them (infeasible with exact constraints)",

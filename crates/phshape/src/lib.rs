@@ -59,6 +59,7 @@ pub mod sensors;
 pub mod solver;
 pub mod spline;
 pub mod study;
+mod tracker;
 pub mod uncertainty;
 
 pub use error::Error;
@@ -73,6 +74,7 @@ pub use reconstruct::{
     Report, Status,
 };
 pub use spline::{BackbonePoint, PhSpline};
+pub use tracker::Tracker;
 pub use uncertainty::Posterior;
 
 /// The README's examples, compiled and run as doctests.

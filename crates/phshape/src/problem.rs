@@ -6,8 +6,8 @@
 //! coefficients are the scaled ones times `sqrt(unit_mm)`.
 
 use crate::constraints::{
-    bending_energy, curve_energy_terms, displacement_between_knots, elastic_energy_nodes,
-    knot_direction, segment_length, ElasticNode,
+    bending_energy, curve_energy_terms, direction_coefficients, displacement_between_knots,
+    elastic_energy_nodes, knot_direction, segment_length, ElasticNode,
 };
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
@@ -760,6 +760,52 @@ impl ReconstructionProblem {
             }
         }
         self.markers.add_hessian(x, hessian, curvature);
+    }
+
+    /// Puts the measured values of `frame` in place of the current ones, without allocating:
+    /// the marker targets and the IMU direction forms. `frame` must have the same seen
+    /// markers and tangents as the measurements the problem was built from (the caller
+    /// checks), and for the planar mode no z components.
+    pub fn retarget(&mut self, frame: &Measurements, unit_mm: f64) {
+        let anchor = frame.base_position_mm();
+        let markers = &mut self.markers;
+        for (target, &k) in markers.targets.iter_mut().zip(&markers.knots) {
+            let t = (frame.position_mm(k).expect("same markers") - anchor) / unit_mm;
+            *target = [t.x, t.y, if markers.axes == 3 { t.z } else { 0.0 }];
+        }
+        let mut previous = None;
+        for r in &mut self.residuals {
+            let Some(Sensor::Imu { knot }) = r.sensor else {
+                continue;
+            };
+            // The first form of a knot is the real part, the second the imaginary part.
+            let imaginary = previous == Some(knot);
+            previous = Some(knot);
+            let tangent = frame.tangent(knot).expect("same tangents");
+            let (values, len) = direction_coefficients(self.layout.mode, &tangent, imaginary)
+                .expect("validated unit tangent");
+            r.form.set_linear(&values[..len]);
+        }
+    }
+
+    /// The knot positions at `x` (scaled units) in mm, from the anchor `base_mm`, into
+    /// `out` (`N + 1` entries), without allocating.
+    pub fn knot_positions_mm(
+        &self,
+        x: &[f64],
+        unit_mm: f64,
+        base_mm: nalgebra::Vector3<f64>,
+        out: &mut [nalgebra::Vector3<f64>],
+    ) {
+        let templates = Templates::of(self.layout);
+        let mut p = base_mm;
+        out[0] = p;
+        for (segment, forms) in templates.displacements.iter().enumerate() {
+            for (axis, form) in forms.iter().enumerate() {
+                p[axis] += unit_mm * form.value(x);
+            }
+            out[segment + 1] = p;
+        }
     }
 
     /// The Gauss-Newton Hessian of the objective at `x`: the prior's Hessian and the active

@@ -64,7 +64,12 @@ impl LocalQuadratic {
     fn nonzeros(&self) -> &Nonzeros {
         self.sparse.get_or_init(|| {
             let n = self.len;
-            let mut out = Nonzeros::default();
+            // Room for every index, so that `set_linear` never reallocates.
+            let mut out = Nonzeros {
+                matrix: Vec::new(),
+                linear: Vec::with_capacity(n),
+                active: Vec::with_capacity(n),
+            };
             for i in 0..n {
                 let mut active = self.linear[i] != 0.0;
                 if active {
@@ -159,6 +164,30 @@ impl LocalQuadratic {
         self.sparse.take();
         for (g, v) in self.linear.iter_mut().zip(p) {
             *g += scale * v;
+        }
+    }
+
+    /// Replaces the linear part by `values` (window length), keeping the cached nonzeros
+    /// without reallocating: a measurement's form updated in place for a new frame.
+    ///
+    /// # Panics
+    /// If `values` is not of the window's length.
+    pub fn set_linear(&mut self, values: &[f64]) {
+        assert_eq!(values.len(), self.len, "linear part of the window's length");
+        self.linear.copy_from_slice(values);
+        let n = self.len;
+        if let Some(nz) = self.sparse.get_mut() {
+            nz.linear.clear();
+            nz.active.clear();
+            for (i, &g) in values.iter().enumerate() {
+                if g != 0.0 {
+                    nz.linear.push((i as u32, g));
+                }
+                let quadratic = self.matrix[i * n..(i + 1) * n].iter().any(|&m| m != 0.0);
+                if g != 0.0 || quadratic {
+                    nz.active.push(i as u32);
+                }
+            }
         }
     }
 

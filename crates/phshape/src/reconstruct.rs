@@ -345,7 +345,7 @@ pub fn reconstruct_from(
 }
 
 /// The unknown vector of `previous` in `layout` and scaled units, if it fits.
-fn warm_start(layout: Layout, previous: &PhSpline, unit_mm: f64) -> Option<Vec<f64>> {
+pub(crate) fn warm_start(layout: Layout, previous: &PhSpline, unit_mm: f64) -> Option<Vec<f64>> {
     if previous.num_segments() != layout.num_segments {
         return None;
     }

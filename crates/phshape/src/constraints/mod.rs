@@ -18,6 +18,7 @@ pub use displacement::{displacement_between_knots, segment_displacement};
 pub use elastic_energy::{elastic_energy_nodes, ElasticNode, ELASTIC_NODES};
 pub use energy::bending_energy;
 pub use length::segment_length;
+pub(crate) use tangent::direction_coefficients;
 pub use tangent::{knot_direction, knot_hodograph};
 
 use crate::layout::{Component, Layout};

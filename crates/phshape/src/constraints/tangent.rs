@@ -63,6 +63,47 @@ pub fn knot_direction(
     )
 }
 
+/// The linear part of one part of the direction form at a knot, for the measured direction
+/// `tangent`, on its window (coefficient pairs `k` and `k + 1`: 8 unknowns spatial, 4
+/// planar), without allocating: what [`knot_direction`] builds, for updating a form in place
+/// when a new frame arrives. `None` for a zero or non-finite direction.
+///
+/// With `(A, B)` the Hopf preimage and `alpha = (a_k + a_{k+1}) / 2` (likewise `beta`), the
+/// real part of `B alpha - A beta` has, per pair, coefficients `(B_r, -B_i, -A_r, A_i) / 2` on
+/// `(Re a, Im a, Re b, Im b)` and the imaginary part `(B_i, B_r, -A_i, -A_r) / 2`; the planar
+/// mode keeps `(B_r, -A_r) / 2` on `(a, b)`.
+pub(crate) fn direction_coefficients(
+    mode: Mode,
+    tangent: &Vector3<f64>,
+    imaginary: bool,
+) -> Option<([f64; 8], usize)> {
+    let (a, b) = hopf_preimage(tangent)?;
+    let mut out = [0.0; 8];
+    let block: [f64; 4] = if imaginary {
+        [b.im, b.re, -a.im, -a.re]
+    } else {
+        [b.re, -b.im, -a.re, a.im]
+    };
+    let len = match mode {
+        Mode::Spatial => {
+            for pair in 0..2 {
+                for (o, v) in out[4 * pair..4 * pair + 4].iter_mut().zip(block) {
+                    *o = 0.5 * v;
+                }
+            }
+            8
+        }
+        Mode::Planar => {
+            for pair in 0..2 {
+                out[2 * pair] = 0.5 * block[0];
+                out[2 * pair + 1] = 0.5 * block[2];
+            }
+            4
+        }
+    };
+    Some((out, len))
+}
+
 /// The hodograph `r'` at knot `k` as three quadratic forms (the paper's `h_k` of eq. 15).
 pub fn knot_hodograph(layout: Layout, knot: usize) -> [LocalQuadratic; 3] {
     let window = Window::new(layout, knot, 2);
@@ -78,6 +119,36 @@ pub fn knot_hodograph(layout: Layout, knot: usize) -> [LocalQuadratic; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_in_place_coefficients_are_the_direction_forms() {
+        use crate::constraints::test_support::{layouts, random_x};
+        for layout in layouts() {
+            let x = random_x(layout, 41);
+            let tangent = Vector3::new(
+                0.3,
+                -0.8,
+                if layout.mode == Mode::Planar {
+                    0.0
+                } else {
+                    0.5
+                },
+            );
+            for knot in 0..=layout.num_segments {
+                let forms = knot_direction(layout, knot, &tangent).unwrap();
+                for (part, form) in forms.iter().enumerate() {
+                    let (c, len) =
+                        direction_coefficients(layout.mode, &tangent, part == 1).unwrap();
+                    assert_eq!(len, form.len());
+                    let value: f64 = (0..len).map(|i| c[i] * x[form.offset() + i]).sum();
+                    assert!(
+                        (value - form.value(&x)).abs() < 1e-14,
+                        "{layout:?} knot {knot}"
+                    );
+                }
+            }
+        }
+    }
     use crate::constraints::test_support::{layouts, random_x};
     use crate::spline::PhSpline;
 

@@ -20,6 +20,10 @@ use super::sparse::{dot, BandCholesky, BandLu, RowWindows, SymmetricBand};
 
 /// Relative regularization of `A A^T` (rank-deficient constraint Jacobians).
 const PROJECTION_REGULARIZATION: f64 = 1e-13;
+/// Extra bandwidth reserved when a system is first ordered: the gauge row moves with the
+/// largest coefficient pair and widens the band by a row or two, which then needs no new
+/// memory.
+const BAND_MARGIN: usize = 8;
 
 /// Factored normal equations of the rows `A`.
 #[derive(Debug, Default)]
@@ -52,7 +56,7 @@ impl NormalEquations {
         self.order.clear();
         self.order.extend(0..r);
         let starts = &self.starts;
-        self.order.sort_by_key(|&i| (starts[i], i));
+        self.order.sort_unstable_by_key(|&i| (starts[i], i));
         // Rows p < q (sorted) overlap only if q starts before p ends.
         let mut bandwidth = 0;
         for p in 0..r {
@@ -61,10 +65,28 @@ impl NormalEquations {
             let reach = self.order[p..].partition_point(|&i| self.starts[i] < end);
             bandwidth = bandwidth.max(reach.saturating_sub(1));
         }
-        self.normal = Some(SymmetricBand::zeros(r, bandwidth));
+        match &mut self.normal {
+            Some(normal) => normal.reshape(r, bandwidth),
+            slot => {
+                let mut normal = SymmetricBand::zeros(r, bandwidth);
+                normal.reserve_bandwidth(BAND_MARGIN);
+                *slot = Some(normal);
+            }
+        }
         self.sorted.resize(r, 0.0);
         self.rows.resize(r, 0.0);
         self.columns.resize(a.ncols(), 0.0);
+    }
+
+    /// Orders the rows `a` and sizes every buffer for them (done by the first factorization
+    /// otherwise).
+    pub fn prepare(&mut self, a: &RowWindows) {
+        if a.nrows() > 0 {
+            self.reorder(a);
+            self.input.resize(a.nrows(), 0.0);
+            self.cholesky
+                .prepare(self.normal.as_ref().expect("ordered"));
+        }
     }
 
     /// Factors `A A^T + eps I` for the rows `a`.
@@ -276,8 +298,20 @@ impl LiftedKkt {
         for k in s..c {
             bandwidth = bandwidth.max(pos[n + r + k].abs_diff(pos[n + r + k - s]));
         }
+        if self.bandwidth == 0 && self.work.is_empty() {
+            self.lu
+                .reserve(n + r + c, bandwidth + BAND_MARGIN, bandwidth + BAND_MARGIN);
+        }
         self.bandwidth = bandwidth;
         self.work.resize(n + r + c, 0.0);
+    }
+
+    /// Orders the system and sizes every buffer for it (done by the first factorization
+    /// otherwise).
+    pub fn prepare(&mut self, w: &Hessian, a: &RowWindows) {
+        self.reorder(w, a);
+        let size = self.work.len();
+        self.lu.reset(size, self.bandwidth, self.bandwidth);
     }
 
     /// Assembles and factors the system for `W` and the rows `a`; `false` if singular.

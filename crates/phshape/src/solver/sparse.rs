@@ -201,6 +201,21 @@ impl SymmetricBand {
         }
     }
 
+    /// Makes this the zero `n x n` matrix with `bandwidth` sub-diagonals, in the same buffer
+    /// (no allocation while it fits the capacity).
+    pub fn reshape(&mut self, n: usize, bandwidth: usize) {
+        self.n = n;
+        self.bandwidth = bandwidth.min(n.saturating_sub(1));
+        self.data.clear();
+        self.data.resize(n * (self.bandwidth + 1), 0.0);
+    }
+
+    /// Reserves room for `extra` more sub-diagonals, so that a later [`Self::reshape`] to a
+    /// band that much wider does not allocate.
+    pub fn reserve_bandwidth(&mut self, extra: usize) {
+        self.data.reserve(self.n * extra);
+    }
+
     /// Dimension.
     pub fn dim(&self) -> usize {
         self.n
@@ -296,7 +311,10 @@ impl BandCholesky {
     /// when the shape is unchanged.
     pub fn factor(&mut self, matrix: &SymmetricBand, shift: f64) -> bool {
         let l = match &mut self.factor {
-            Some(l) if l.n == matrix.n && l.bandwidth == matrix.bandwidth => {
+            Some(l) => {
+                if (l.n, l.bandwidth) != (matrix.n, matrix.bandwidth) {
+                    l.reshape(matrix.n, matrix.bandwidth);
+                }
                 l.data.copy_from_slice(&matrix.data);
                 l
             }
@@ -333,6 +351,17 @@ impl BandCholesky {
     /// Whether the last factorization succeeded.
     pub fn is_ok(&self) -> bool {
         self.ok
+    }
+
+    /// Sizes the factor's buffer for `matrix` (and its reserve), without factoring.
+    pub fn prepare(&mut self, matrix: &SymmetricBand) {
+        if self.factor.is_none() {
+            let mut factor = matrix.clone();
+            factor
+                .data
+                .reserve(matrix.data.capacity() - matrix.data.len());
+            self.factor = Some(factor);
+        }
     }
 
     /// Solves `(matrix + shift I) y = rhs` in place.
@@ -395,6 +424,17 @@ impl BandLu {
 
     fn width(&self) -> usize {
         2 * self.kl + self.ku + 1
+    }
+
+    /// Reserves room for an `n x n` matrix with bands up to `kl`, `ku`, so that a later
+    /// [`Self::reset`] within them does not allocate.
+    pub fn reserve(&mut self, n: usize, kl: usize, ku: usize) {
+        let width = 2 * kl + ku + 1;
+        self.data
+            .reserve((n * width).saturating_sub(self.data.len()));
+        self.multipliers
+            .reserve((n * kl).saturating_sub(self.multipliers.len()));
+        self.pivots.reserve(n.saturating_sub(self.pivots.len()));
     }
 
     fn at(&self, i: usize, j: usize) -> usize {

@@ -119,6 +119,11 @@ impl SolverWorkspace {
             .chain((0..g).map(|i| (gauge_rows.window(i).0, gauge_rows.window(i).1.len())));
         let rows = RowWindows::new(n, windows);
         let restoration_band = rows.max_window().saturating_sub(1);
+        let hessian = problem.hessian_pattern();
+        let mut normal = NormalEquations::default();
+        normal.prepare(&rows);
+        let mut kkt = LiftedKkt::default();
+        kkt.prepare(&hessian, &rows);
         Self {
             x: vec![0.0; n],
             multipliers: vec![0.0; m],
@@ -127,9 +132,9 @@ impl SolverWorkspace {
             jacobian,
             gauge_rows,
             rows,
-            hessian: problem.hessian_pattern(),
-            normal: NormalEquations::default(),
-            kkt: LiftedKkt::default(),
+            hessian,
+            normal,
+            kkt,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
             correction_constraints: vec![0.0; m],
@@ -137,8 +142,12 @@ impl SolverWorkspace {
             row_values: vec![0.0; m + g],
             constraint_scratch: vec![0.0; m],
             vectors: Vectors::new(n),
+            restoration_factor: {
+                let mut factor = BandCholesky::default();
+                factor.prepare(&SymmetricBand::zeros(n, restoration_band));
+                factor
+            },
             restoration: SymmetricBand::zeros(n, restoration_band),
-            restoration_factor: BandCholesky::default(),
             history: Vec::new(),
         }
     }

@@ -1,0 +1,244 @@
+//! Frame-to-frame reconstruction for control loops: one problem, one solver workspace and
+//! the last solution, kept across frames, so that a frame costs a warm-started solve and no
+//! heap allocation.
+//!
+//! [`reconstruct_from`](crate::reconstruct_from) rebuilds the problem for every frame (its
+//! forms, the solver's buffers, the spline it returns, the sensor tests). A sensor layout
+//! that stays the same from frame to frame (the same seen markers and IMUs, the usual case
+//! on a running robot) needs none of that: [`Tracker::update`] writes the new marker
+//! positions and IMU directions into the problem in place and solves from the last shape.
+//! A marker that drops out changes the problem's shape: the update then says so
+//! ([`Error::FrameMismatch`]) and the caller builds a new tracker (or falls back to
+//! `reconstruct_from` for that frame).
+//!
+//! The tracker runs the noise-aware estimate without sensor tests and posterior (those
+//! allocate and cost more than the solve; run [`crate::reconstruct`] on the frames that need
+//! them). Its model is spatial unless [`ModeChoice::Planar`] is asked for, since a first
+//! planar frame says nothing about the next ones.
+
+use crate::layout::{Layout, Mode};
+use crate::problem::{ReconstructionProblem, Selection};
+use crate::reconstruct::{warm_start, Estimator, ModeChoice, ReconstructOptions, Status};
+use crate::solver::{self, SolverOptions, SolverReport, SolverWorkspace, Termination};
+use crate::{reconstruct, Error, Measurements, PhSpline};
+use nalgebra::Vector3;
+
+/// Relative tolerance of the planar check (as in [`crate::reconstruct`]).
+const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-9;
+
+/// A noise-aware reconstruction kept across frames of one sensor layout.
+pub struct Tracker {
+    problem: ReconstructionProblem,
+    workspace: SolverWorkspace,
+    options: SolverOptions,
+    x: Vec<f64>,
+    layout: Layout,
+    unit_mm: f64,
+    base_mm: Vector3<f64>,
+    lengths_mm: Vec<f64>,
+    markers: Vec<usize>,
+    tangents: Vec<usize>,
+    report: SolverReport,
+}
+
+impl Tracker {
+    /// A tracker for frames with the sensors of `first`, started from the full
+    /// reconstruction of `first` (which allocates, once).
+    ///
+    /// `Err` for input that cannot be posed (see [`Error`]), for the exact estimator
+    /// ([`Error::TrackerNeedsNoiseAware`]), or when `first` cannot be reconstructed.
+    pub fn new(first: &Measurements, options: &ReconstructOptions) -> Result<Self, Error> {
+        let Estimator::NoiseAware(noise) = options.estimator else {
+            return Err(Error::TrackerNeedsNoiseAware);
+        };
+        let mode = match options.mode {
+            ModeChoice::Planar => ModeChoice::Planar,
+            ModeChoice::Auto | ModeChoice::Spatial => ModeChoice::Spatial,
+        };
+        let start_options = ReconstructOptions {
+            mode,
+            outliers: crate::OutlierPolicy::Ignore,
+            uncertainty: false,
+            ..options.clone()
+        };
+        let start = reconstruct(first, &start_options)?;
+        let layout = Layout {
+            mode: start.report.mode,
+            num_segments: first.num_segments(),
+        };
+        let unit_mm = first.total_length_mm() / first.num_segments() as f64;
+        let markers: Vec<usize> = first.seen_knots().collect();
+        let tangents: Vec<usize> = first.tangent_knots().collect();
+        let selection = Selection {
+            positions: markers.iter().any(|&k| k > 0),
+            tangents: !tangents.is_empty(),
+        };
+        let problem = ReconstructionProblem::map(layout, first, unit_mm, selection, &noise);
+        let workspace = SolverWorkspace::new(&problem);
+        let x = warm_start(layout, &start.spline, unit_mm)
+            .expect("the start is a finite solution of this layout");
+        let mut tracker = Self {
+            problem,
+            workspace,
+            options: options.solver.clone(),
+            x,
+            layout,
+            unit_mm,
+            base_mm: first.base_position_mm(),
+            lengths_mm: first.segment_lengths_mm().to_vec(),
+            markers,
+            tangents,
+            report: SolverReport {
+                termination: match start.report.status {
+                    Status::Converged => Termination::Converged,
+                    _ => Termination::IterationLimit,
+                },
+                iterations: start.report.iterations,
+                objective: f64::NAN,
+                max_constraint_violation: f64::NAN,
+                worst_constraint: None,
+                optimality_residual: f64::NAN,
+            },
+        };
+        // One solve of the first frame from its own solution, and one evaluation of the knot
+        // positions, size every lazy buffer, so that no update allocates.
+        tracker.update(first)?;
+        let mut knots = vec![Vector3::zeros(); layout.num_segments + 1];
+        tracker.knot_positions_mm(&mut knots);
+        Ok(tracker)
+    }
+
+    /// Reconstructs `frame`, warm-started from the last shape, without allocating.
+    ///
+    /// `frame` must have the tracker's segment lengths, seen markers and measured tangents
+    /// ([`Error::FrameMismatch`] otherwise), and lie in the plane for a planar tracker. A
+    /// solve that does not converge keeps its last iterate and says so in the report
+    /// ([`Tracker::status`]); the next frame starts from it.
+    pub fn update(&mut self, frame: &Measurements) -> Result<&SolverReport, Error> {
+        if frame.segment_lengths_mm() != self.lengths_mm.as_slice() {
+            return Err(Error::FrameMismatch {
+                what: "segment lengths",
+            });
+        }
+        if !frame.seen_knots().eq(self.markers.iter().copied()) {
+            return Err(Error::FrameMismatch {
+                what: "seen markers",
+            });
+        }
+        if !frame.tangent_knots().eq(self.tangents.iter().copied()) {
+            return Err(Error::FrameMismatch {
+                what: "measured tangents",
+            });
+        }
+        if self.layout.mode == Mode::Planar {
+            let tolerance_mm = PLANAR_RELATIVE_TOLERANCE * frame.total_length_mm();
+            if let Some(err) = frame.first_out_of_plane(tolerance_mm) {
+                return Err(err);
+            }
+        }
+        self.problem.retarget(frame, self.unit_mm);
+        self.base_mm = frame.base_position_mm();
+        self.report = solver::solve(&self.problem, &self.x, &self.options, &mut self.workspace);
+        let solution = self.workspace.solution();
+        if solution.iter().all(|v| v.is_finite()) {
+            self.x.copy_from_slice(solution);
+        }
+        Ok(&self.report)
+    }
+
+    /// How the last update ended: [`Status::Converged`] or [`Status::NotConverged`] (the
+    /// noise-aware estimate has no infeasible outcome).
+    pub fn status(&self) -> Status {
+        match self.report.termination {
+            Termination::Converged => Status::Converged,
+            _ => Status::NotConverged,
+        }
+    }
+
+    /// The solver's report of the last update.
+    pub fn report(&self) -> &SolverReport {
+        &self.report
+    }
+
+    /// The model of the tracked backbone.
+    pub fn mode(&self) -> Mode {
+        self.layout.mode
+    }
+
+    /// The current knot positions, mm, into `out` (`N + 1` entries), without allocating.
+    ///
+    /// # Panics
+    /// If `out` has not `N + 1` entries.
+    pub fn knot_positions_mm(&self, out: &mut [Vector3<f64>]) {
+        assert_eq!(
+            out.len(),
+            self.layout.num_segments + 1,
+            "one entry per knot"
+        );
+        self.problem
+            .knot_positions_mm(&self.x, self.unit_mm, self.base_mm, out);
+    }
+
+    /// The current backbone as a spline (allocates: for output, not for the control loop).
+    pub fn spline(&self) -> PhSpline {
+        let (a, b) = self.layout.coefficients(&self.x, self.unit_mm.sqrt());
+        PhSpline::from_coefficients(a, b, self.base_mm)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::benchmark::{rod, Sensors};
+
+    #[test]
+    fn tracking_matches_a_fresh_reconstruction_of_each_frame() {
+        for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+            let options = crate::benchmark::estimate_only();
+            let mut tracker = Tracker::new(&rod(3, sensors, 0.98).unwrap(), &options).unwrap();
+            let mut knots = vec![Vector3::zeros(); 4];
+            for bend in [0.99, 1.0, 1.01] {
+                let frame = rod(3, sensors, bend).unwrap();
+                let report = tracker.update(&frame).unwrap();
+                assert_eq!(report.termination, Termination::Converged, "{sensors:?}");
+                tracker.knot_positions_mm(&mut knots);
+                let spatial = ReconstructOptions {
+                    mode: ModeChoice::Spatial,
+                    ..options.clone()
+                };
+                let fresh = reconstruct(&frame, &spatial).unwrap().spline;
+                for (k, p) in knots.iter().enumerate() {
+                    let error = (p - fresh.knot_position_mm(k)).norm();
+                    assert!(error < 1e-6, "{sensors:?} bend {bend} knot {k}: {error} mm");
+                    assert!((p - tracker.spline().knot_position_mm(k)).norm() < 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_frame_with_other_sensors_is_refused() {
+        let options = crate::benchmark::estimate_only();
+        let mut tracker = Tracker::new(&rod(3, Sensors::Fusion, 1.0).unwrap(), &options).unwrap();
+        let occluded = rod(3, Sensors::Fusion, 1.0)
+            .unwrap()
+            .without_position(2)
+            .unwrap();
+        assert_eq!(
+            tracker.update(&occluded).unwrap_err(),
+            Error::FrameMismatch {
+                what: "seen markers"
+            }
+        );
+        let longer = Measurements::new(vec![200.0; 3]).unwrap();
+        assert!(tracker.update(&longer).is_err());
+        let exact = ReconstructOptions {
+            estimator: Estimator::Exact,
+            ..options
+        };
+        assert_eq!(
+            Tracker::new(&rod(3, Sensors::Fusion, 1.0).unwrap(), &exact).err(),
+            Some(Error::TrackerNeedsNoiseAware)
+        );
+    }
+}
