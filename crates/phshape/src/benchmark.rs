@@ -6,7 +6,8 @@
 //! positions and tangents exact. A warm start is the solution of the same rod a frame
 //! earlier, when the helix was 1 % less curved (a small motion of the manipulator).
 
-use crate::{reconstruct, reconstruct_from, Measurements, OutlierPolicy, PhSpline};
+use crate::solver::Termination;
+use crate::{reconstruct, reconstruct_from, Measurements, OutlierPolicy, PhSpline, Tracker};
 use crate::{Error, ReconstructOptions};
 use nalgebra::Vector3;
 use std::time::{Duration, Instant};
@@ -176,6 +177,47 @@ pub fn time_case(
     })
 }
 
+/// Times [`Tracker::update`] on the benchmark rod of `n` segments: frames alternating
+/// between the measured bend and the previous one (each a warm solve after a small motion,
+/// as [`Case`]'s warm start), until `budget` is spent (at least `min_repetitions` frames).
+/// The tracker is built and warmed before timing.
+pub fn time_tracking(
+    n: usize,
+    sensors: Sensors,
+    options: &ReconstructOptions,
+    min_repetitions: usize,
+    budget: Duration,
+) -> Result<Timing, Error> {
+    let frames = [rod(n, sensors, 1.0)?, rod(n, sensors, 0.99)?];
+    let mut tracker = Tracker::new(&frames[1], options)?;
+    let first = tracker.update(&frames[0])?;
+    let (iterations, mut converged) = (
+        first.iterations,
+        first.termination == Termination::Converged,
+    );
+    let mut times = Vec::new();
+    let started = Instant::now();
+    while times.len() < min_repetitions.max(1) || started.elapsed() < budget {
+        let frame = &frames[(times.len() + 1) % 2];
+        let t = Instant::now();
+        let report = tracker.update(frame)?;
+        times.push(t.elapsed());
+        converged &= report.termination == Termination::Converged;
+        if times.len() >= 100_000 {
+            break;
+        }
+    }
+    times.sort();
+    let at = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
+    Ok(Timing {
+        median: at(0.5),
+        p90: at(0.9),
+        iterations,
+        repetitions: times.len(),
+        converged,
+    })
+}
+
 /// The exponent `p` of `time ~ N^p`, by least squares on `(log N, log time)`.
 pub fn growth_exponent(points: &[(usize, Duration)]) -> Option<f64> {
     if points.len() < 2 {
@@ -226,6 +268,16 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn tracking_times_converged_frames() {
+        let t = time_tracking(3, Sensors::Fusion, &estimate_only(), 4, Duration::ZERO).unwrap();
+        assert!(
+            t.converged && t.repetitions >= 4 && t.iterations > 0,
+            "{t:?}"
+        );
+        assert!(t.median <= t.p90);
     }
 
     #[test]

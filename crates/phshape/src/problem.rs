@@ -925,6 +925,26 @@ impl Problem for ReconstructionProblem {
         RowWindows::new(n, (0..self.num_gauge_rows()).map(|_| (0, 4)))
     }
 
+    /// The whole orbit `i (a_k, b_k)` for the noise-aware problem (only lengths hard): its
+    /// steps then never drift along the gauge, which halved the iterations of vision-only
+    /// and fusion solves at N >= 12 (`docs/performance.md`). The exact problem keeps the
+    /// local gauge row: its measurement constraints have several solution branches, the path
+    /// decides which one a solve reaches, and with the whole orbit one public case
+    /// (spatial_two_plane P234) reached a branch of five times the bending energy.
+    fn gauge_orbit(&self, x: &[f64], orbit: &mut [f64]) -> bool {
+        let lengths_only = self
+            .kinds
+            .iter()
+            .all(|k| matches!(k, ConstraintKind::Length { .. }));
+        if self.layout.mode == Mode::Planar || !lengths_only {
+            return false;
+        }
+        for (o, v) in orbit.chunks_exact_mut(4).zip(x.chunks_exact(4)) {
+            o.copy_from_slice(&[-v[1], v[0], -v[3], v[2]]);
+        }
+        true
+    }
+
     /// The gauge `(a_k, b_k) -> e^{i phi} (a_k, b_k)` (method section 3.2): the step is kept
     /// orthogonal to the orbit direction `i (a_j, b_j)` of the largest coefficient pair `j`.
     fn gauge_rows(&self, x: &[f64], rows: &mut RowWindows) {

@@ -2,7 +2,9 @@
 //! a harness: median and 90th-percentile time per solve, iterations, and the growth with the
 //! number of segments (the cases of [`phshape::benchmark`], shared with `cargo bench`).
 
-use phshape::benchmark::{estimate_only, growth_exponent, rod, time_case, Case, Sensors, Timing};
+use phshape::benchmark::{
+    estimate_only, growth_exponent, rod, time_case, time_tracking, Case, Sensors, Timing,
+};
 use phshape::study::{robustness_study, RobustnessConfig};
 use phshape::ReconstructOptions;
 use std::fmt::Write;
@@ -79,6 +81,50 @@ pub fn run(settings: &BenchSettings, mut progress: impl FnMut(&str)) -> anyhow::
                     &time_case(&case, options, 3, settings.budget)?,
                 );
             }
+        }
+    }
+    let _ = writeln!(
+        out,
+        "\n## Tracked frames, N = 3 (`Tracker::update`: warm, in place, no allocation)\n\n| case | median us | p90 us | iterations | frames timed |\n|---|---|---|---|---|"
+    );
+    for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+        progress(&format!("tracking {}", sensors.name()));
+        let timing = time_tracking(3, sensors, &estimate, 3, settings.budget)?;
+        row(&mut out, sensors.name(), &timing);
+    }
+    for sensors in [Sensors::Vision, Sensors::Imu] {
+        let _ = writeln!(
+            out,
+            "\n## Tracked frames, growth with N: {}\n\n| case | median us | p90 us | iterations | us per iteration | frames timed |\n|---|---|---|---|---|---|",
+            sensors.name()
+        );
+        let (mut points, mut per_iteration_points) = (Vec::new(), Vec::new());
+        for &n in &settings.segments {
+            progress(&format!("tracking {}: N = {n}", sensors.name()));
+            let t = time_tracking(n, sensors, &estimate, 3, settings.budget)?;
+            let per_iteration = t.median / t.iterations.max(1) as u32;
+            let _ = writeln!(
+                out,
+                "| N = {n} | {} | {} | {} | {} | {}{} |",
+                micros(t.median),
+                micros(t.p90),
+                t.iterations,
+                micros(per_iteration),
+                t.repetitions,
+                if t.converged { "" } else { " (not converged)" }
+            );
+            points.push((n, t.median));
+            per_iteration_points.push((n, per_iteration));
+        }
+        if let (Some(p), Some(q)) = (
+            growth_exponent(&points),
+            growth_exponent(&per_iteration_points),
+        ) {
+            let _ = writeln!(
+                out,
+                "\nTime per frame ~ N^{p:.2}, per iteration ~ N^{q:.2} (least squares over N = {:?}).",
+                settings.segments
+            );
         }
     }
     for sensors in [Sensors::Vision, Sensors::Imu] {

@@ -25,6 +25,16 @@ const PROJECTION_REGULARIZATION: f64 = 1e-13;
 /// memory.
 const BAND_MARGIN: usize = 8;
 
+/// `u . v` over the columns two row windows share.
+fn overlap_dot(su: usize, u: &[f64], sv: usize, v: &[f64]) -> f64 {
+    let (lo, hi) = (su.max(sv), (su + u.len()).min(sv + v.len()));
+    if lo < hi {
+        dot(&u[lo - su..hi - su], &v[lo - sv..hi - sv])
+    } else {
+        0.0
+    }
+}
+
 /// Factored normal equations of the rows `A`.
 #[derive(Debug, Default)]
 pub(super) struct NormalEquations {
@@ -40,11 +50,22 @@ pub(super) struct NormalEquations {
     rows: Vec<f64>,
     input: Vec<f64>,
     columns: Vec<f64>,
+    /// Trailing rows of `A` that are dense (a whole gauge orbit), bordered onto the band:
+    /// `J G^T` and its band solve, and the Schur complement `G G^T - G J^T (J J^T)^{-1} J G^T`.
+    border: usize,
+    coupling: Vec<f64>,
+    coupling_solved: Vec<f64>,
+    solution: Vec<f64>,
+    schur: f64,
+    /// The regularization shift of the last factorization.
+    shift: f64,
 }
 
 impl NormalEquations {
-    fn reorder(&mut self, a: &RowWindows) {
-        let r = a.nrows();
+    fn reorder(&mut self, a: &RowWindows, border: usize) {
+        assert!(border <= 1, "at most one dense border row");
+        self.border = border;
+        let r = a.nrows() - border;
         let unchanged = self.starts.len() == r
             && self.normal.is_some()
             && (0..r).all(|i| a.window(i).0 == self.starts[i]);
@@ -74,46 +95,70 @@ impl NormalEquations {
             }
         }
         self.sorted.resize(r, 0.0);
-        self.rows.resize(r, 0.0);
+        self.rows.resize(r + border, 0.0);
+        self.coupling.resize(r, 0.0);
+        self.coupling_solved.resize(r, 0.0);
+        self.solution.resize(r + border, 0.0);
         self.columns.resize(a.ncols(), 0.0);
     }
 
-    /// Orders the rows `a` and sizes every buffer for them (done by the first factorization
-    /// otherwise).
-    pub fn prepare(&mut self, a: &RowWindows) {
+    /// Orders the rows `a` (the last `border` of them dense) and sizes every buffer for them
+    /// (done by the first factorization otherwise).
+    pub fn prepare(&mut self, a: &RowWindows, border: usize) {
         if a.nrows() > 0 {
-            self.reorder(a);
+            self.reorder(a, border);
             self.input.resize(a.nrows(), 0.0);
             self.cholesky
                 .prepare(self.normal.as_ref().expect("ordered"));
         }
     }
 
-    /// Factors `A A^T + eps I` for the rows `a`.
-    pub fn factor(&mut self, a: &RowWindows) {
+    /// Factors `A A^T + eps I` for the rows `a`, the last `border` (0 or 1) of them dense.
+    pub fn factor(&mut self, a: &RowWindows, border: usize) {
         self.ok = false;
         if a.nrows() == 0 {
             return;
         }
-        self.reorder(a);
+        self.reorder(a, border);
         self.columns.resize(a.ncols(), 0.0);
         let normal = self.normal.as_mut().expect("ordered");
         normal.clear();
         let b = normal.bandwidth();
-        let r = a.nrows();
+        let r = a.nrows() - border;
         for p in 0..r {
             let (sp, wp) = a.window(self.order[p]);
             for q in p..(p + b + 1).min(r) {
                 let (sq, wq) = a.window(self.order[q]);
-                let (lo, hi) = (sp.max(sq), (sp + wp.len()).min(sq + wq.len()));
-                if lo < hi {
-                    let v = dot(&wp[lo - sp..hi - sp], &wq[lo - sq..hi - sq]);
+                let v = overlap_dot(sp, wp, sq, wq);
+                if v != 0.0 {
                     normal.add_lower(q, p, v);
                 }
             }
         }
-        let shift = PROJECTION_REGULARIZATION * normal.max_diagonal().max(1e-300);
-        self.ok = self.cholesky.factor(normal, shift);
+        let border_norm = if border == 1 {
+            let (_, g) = a.window(r);
+            dot(g, g)
+        } else {
+            0.0
+        };
+        let diagonal = if r > 0 { normal.max_diagonal() } else { 0.0 };
+        self.shift = PROJECTION_REGULARIZATION * diagonal.max(border_norm).max(1e-300);
+        self.ok = r == 0 || self.cholesky.factor(normal, self.shift);
+        if self.ok && border == 1 {
+            let (sg, g) = a.window(r);
+            for i in 0..r {
+                let (si, wi) = a.window(i);
+                self.coupling[i] = overlap_dot(si, wi, sg, g);
+            }
+            let (coupling, mut solved) = (
+                std::mem::take(&mut self.coupling),
+                std::mem::take(&mut self.coupling_solved),
+            );
+            self.band_solve(&coupling, &mut solved);
+            (self.coupling, self.coupling_solved) = (coupling, solved);
+            self.schur = border_norm + self.shift - dot(&self.coupling, &self.coupling_solved);
+            self.ok = self.schur > 0.0 && self.schur.is_finite();
+        }
     }
 
     /// Whether the last factorization succeeded.
@@ -122,18 +167,41 @@ impl NormalEquations {
         self.ok
     }
 
-    fn solve_once(&mut self, rhs: &[f64], out: &mut [f64], accumulate: bool) {
+    /// `out = (J J^T + eps I)^{-1} rhs` for the banded rows, in their original order.
+    fn band_solve(&mut self, rhs: &[f64], out: &mut [f64]) {
+        if self.order.is_empty() {
+            return;
+        }
         for (p, &i) in self.order.iter().enumerate() {
             self.sorted[p] = rhs[i];
         }
         self.cholesky.solve_in_place(&mut self.sorted);
         for (p, &i) in self.order.iter().enumerate() {
+            out[i] = self.sorted[p];
+        }
+    }
+
+    /// `out (+)= (A A^T + eps I)^{-1} rhs`, the border by its Schur complement.
+    fn solve_once(&mut self, rhs: &[f64], out: &mut [f64], accumulate: bool) {
+        let r = self.order.len();
+        let mut y = std::mem::take(&mut self.solution);
+        y.resize(r + self.border, 0.0);
+        self.band_solve(&rhs[..r], &mut y[..r]);
+        if self.border == 1 {
+            let y2 = (rhs[r] - dot(&self.coupling, &y[..r])) / self.schur;
+            for (v, c) in y[..r].iter_mut().zip(&self.coupling_solved) {
+                *v -= c * y2;
+            }
+            y[r] = y2;
+        }
+        for (o, v) in out.iter_mut().zip(&y) {
             if accumulate {
-                out[i] += self.sorted[p];
+                *o += v;
             } else {
-                out[i] = self.sorted[p];
+                *o = *v;
             }
         }
+        self.solution = y;
     }
 
     /// `out = (A A^T)^{-1} rhs`, with two steps of iterative refinement that remove the bias
@@ -234,6 +302,16 @@ pub(super) struct LiftedKkt {
     lu: BandLu,
     ok: bool,
     work: Vec<f64>,
+    /// The whole-orbit gauge row, when it replaces the last (local) row of `A`: the system
+    /// with it is the factored one plus the rank-two change `e_q d^T + d e_q^T`
+    /// (`d` = orbit - local row), solved by the Sherman-Morrison-Woodbury formula from two
+    /// extra solves `Z = K^{-1} [e_q, d]` and the 2 x 2 capacitance matrix.
+    woodbury: bool,
+    chain_rows: usize,
+    delta: Vec<f64>,
+    z: [Vec<f64>; 2],
+    capacitance_inverse: [[f64; 2]; 2],
+    full: Vec<f64>,
 }
 
 impl LiftedKkt {
@@ -303,7 +381,13 @@ impl LiftedKkt {
                 .reserve(n + r + c, bandwidth + BAND_MARGIN, bandwidth + BAND_MARGIN);
         }
         self.bandwidth = bandwidth;
+        self.chain_rows = c;
         self.work.resize(n + r + c, 0.0);
+        self.full.resize(n + r + c, 0.0);
+        for z in &mut self.z {
+            z.resize(n + r + c, 0.0);
+        }
+        self.delta.resize(n, 0.0);
     }
 
     /// Orders the system and sizes every buffer for it (done by the first factorization
@@ -314,8 +398,70 @@ impl LiftedKkt {
         self.lu.reset(size, self.bandwidth, self.bandwidth);
     }
 
-    /// Assembles and factors the system for `W` and the rows `a`; `false` if singular.
-    pub fn factor(&mut self, w: &Hessian, a: &RowWindows) -> bool {
+    /// Solves the factored (local) system in the original order, in place.
+    fn solve_local(&mut self, full: &mut [f64]) {
+        for (j, v) in full.iter().enumerate() {
+            self.work[self.position[j]] = *v;
+        }
+        self.lu.solve_in_place(&mut self.work);
+        for (j, out) in full.iter_mut().enumerate() {
+            *out = self.work[self.position[j]];
+        }
+    }
+
+    /// Assembles and factors the system for `W` and the rows `a`; with `orbit`, the last
+    /// row of `a` is a local stand-in for the gauge and the system solved is the one with
+    /// `orbit` (length `n`) in its place. `false` if singular.
+    pub fn factor(&mut self, w: &Hessian, a: &RowWindows, orbit: Option<&[f64]>) -> bool {
+        if !self.factor_local(w, a) {
+            return false;
+        }
+        self.woodbury = false;
+        let Some(orbit) = orbit else {
+            return true;
+        };
+        let (n, size) = (w.dim(), self.work.len());
+        let q = n + a.nrows() - 1;
+        self.delta.resize(n, 0.0);
+        self.delta.copy_from_slice(orbit);
+        let (start, local) = a.window(a.nrows() - 1);
+        for (d, l) in self.delta[start..start + local.len()].iter_mut().zip(local) {
+            *d -= l;
+        }
+        let mut z = std::mem::take(&mut self.z);
+        for (k, zk) in z.iter_mut().enumerate() {
+            zk.clear();
+            zk.resize(size, 0.0);
+            if k == 0 {
+                zk[q] = 1.0;
+            } else {
+                zk[..n].copy_from_slice(&self.delta);
+            }
+            self.solve_local(zk);
+        }
+        let c = [
+            [
+                1.0 + dot(&self.delta, &z[0][..n]),
+                dot(&self.delta, &z[1][..n]),
+            ],
+            [z[0][q], 1.0 + z[1][q]],
+        ];
+        self.z = z;
+        let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+        let scale = c.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        if !(det.is_finite() && det.abs() > 1e-14 * scale * scale) {
+            self.ok = false;
+            return false;
+        }
+        self.capacitance_inverse = [
+            [c[1][1] / det, -c[0][1] / det],
+            [-c[1][0] / det, c[0][0] / det],
+        ];
+        self.woodbury = true;
+        true
+    }
+
+    fn factor_local(&mut self, w: &Hessian, a: &RowWindows) -> bool {
         self.reorder(w, a);
         let (n, r) = (w.dim(), a.nrows());
         let chain = &w.chain;
@@ -372,14 +518,26 @@ impl LiftedKkt {
         if !self.ok {
             return false;
         }
-        self.work.fill(0.0);
-        for (j, v) in rhs.iter().enumerate() {
-            self.work[self.position[j]] = *v;
+        let n = rhs.len();
+        let mut full = std::mem::take(&mut self.full);
+        full.clear();
+        full.resize(self.work.len(), 0.0);
+        full[..n].copy_from_slice(rhs);
+        self.solve_local(&mut full);
+        if self.woodbury {
+            let q = self.position.len() - self.chain_rows - 1;
+            let v = [dot(&self.delta, &full[..n]), full[q]];
+            let m = &self.capacitance_inverse;
+            let coef = [
+                m[0][0] * v[0] + m[0][1] * v[1],
+                m[1][0] * v[0] + m[1][1] * v[1],
+            ];
+            for (j, out) in full[..n].iter_mut().enumerate() {
+                *out -= coef[0] * self.z[0][j] + coef[1] * self.z[1][j];
+            }
         }
-        self.lu.solve_in_place(&mut self.work);
-        for (j, out) in t.iter_mut().enumerate() {
-            *out = self.work[self.position[j]];
-        }
+        t.copy_from_slice(&full[..n]);
+        self.full = full;
         t.iter().all(|v| v.is_finite())
     }
 }
@@ -441,7 +599,7 @@ mod tests {
             let expected = kkt.lu().solve(&full).expect("nonsingular");
 
             let mut lifted = LiftedKkt::default();
-            assert!(lifted.factor(&w, &a));
+            assert!(lifted.factor(&w, &a, None));
             let mut t = vec![0.0; n];
             assert!(lifted.solve(&rhs, &mut t));
             let error = (DVector::from_vec(t) - expected.rows(0, n)).amax();
@@ -454,12 +612,72 @@ mod tests {
         }
     }
 
+    /// `a` with its last row replaced by a dense one.
+    fn with_dense_last_row(a: &RowWindows, seed: u64) -> (RowWindows, Vec<f64>) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let (n, r) = (a.ncols(), a.nrows());
+        let windows = (0..r).map(|i| {
+            if i + 1 == r {
+                (0, n)
+            } else {
+                (a.window(i).0, a.window(i).1.len())
+            }
+        });
+        let mut dense = RowWindows::new(n, windows);
+        for i in 0..r - 1 {
+            dense.window_mut(i).1.copy_from_slice(a.window(i).1);
+        }
+        let orbit: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        dense.window_mut(r - 1).1.copy_from_slice(&orbit);
+        (dense, orbit)
+    }
+
+    #[test]
+    fn a_whole_orbit_row_gives_the_dense_newton_step() {
+        let (w, a) = system(9, 7);
+        let (dense_rows, orbit) = with_dense_last_row(&a, 8);
+        let (n, r) = (w.dim(), a.nrows());
+        let dense_a = dense_rows.to_dense();
+        let mut kkt = DMatrix::zeros(n + r, n + r);
+        kkt.view_mut((0, 0), (n, n)).copy_from(&w.to_dense());
+        kkt.view_mut((n, 0), (r, n)).copy_from(&dense_a);
+        kkt.view_mut((0, n), (n, r)).copy_from(&dense_a.transpose());
+        let rhs: Vec<f64> = (0..n).map(|i| (0.7 * i as f64).sin()).collect();
+        let mut full = DVector::zeros(n + r);
+        full.rows_mut(0, n).copy_from_slice(&rhs);
+        let expected = kkt.lu().solve(&full).expect("nonsingular");
+        let mut lifted = LiftedKkt::default();
+        assert!(lifted.factor(&w, &a, Some(&orbit)));
+        let mut t = vec![0.0; n];
+        assert!(lifted.solve(&rhs, &mut t));
+        let error = (DVector::from_vec(t.clone()) - expected.rows(0, n)).amax();
+        assert!(error < 1e-9 * expected.amax().max(1.0), "{error}");
+        assert!(
+            dot(&orbit, &t).abs() < 1e-9,
+            "the step is orthogonal to the orbit"
+        );
+
+        // The bordered normal equations against the dense ones.
+        let mut normal = NormalEquations::default();
+        normal.factor(&dense_rows, 1);
+        assert!(normal.is_ok());
+        let g: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
+        let mut y = vec![0.0; r];
+        assert!(normal.multipliers(&dense_rows, &g, &mut y));
+        let gram = &dense_a * dense_a.transpose();
+        let reference = gram
+            .lu()
+            .solve(&(-(&dense_a * DVector::from_vec(g))))
+            .unwrap();
+        assert!((DVector::from_vec(y) - &reference).amax() < 1e-8 * reference.amax().max(1.0));
+    }
+
     #[test]
     fn normal_equations_project_onto_the_null_space() {
         let (_, a) = system(8, 4);
         let (n, r) = (a.ncols(), a.nrows());
         let mut normal = NormalEquations::default();
-        normal.factor(&a);
+        normal.factor(&a, 0);
         assert!(normal.is_ok());
         let v: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
         let (mut p, mut rows) = (vec![0.0; n], vec![0.0; r]);

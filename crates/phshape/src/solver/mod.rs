@@ -79,6 +79,13 @@ pub trait Problem {
     /// Writes the gauge rows at `x` (`num_gauge_rows() x n`): each row `g` constrains the step
     /// to `g . d = 0`. It must not be orthogonal to the symmetry's orbit direction.
     fn gauge_rows(&self, _x: &[f64], _rows: &mut RowWindows) {}
+    /// The whole orbit direction of the (single) gauge symmetry at `x` into `orbit`
+    /// (length `n`), when the gauge rows are local stand-ins for it: the step is then also
+    /// kept orthogonal to the orbit. `false` (the default) when the gauge rows are the whole
+    /// constraint.
+    fn gauge_orbit(&self, _x: &[f64], _orbit: &mut [f64]) -> bool {
+        false
+    }
 }
 
 /// Solver settings. Tolerances are in the problem's own units.

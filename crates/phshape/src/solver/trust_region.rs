@@ -80,8 +80,12 @@ pub struct SolverWorkspace {
     constraints: Vec<f64>,
     jacobian: RowWindows,
     gauge_rows: RowWindows,
-    /// `[J; G]`.
+    /// `[J; G]`, the gauge as the constraint: the whole orbit when the problem has one.
     rows: RowWindows,
+    /// `[J; G]` with the problem's local gauge rows, for the banded KKT factorization.
+    kkt_rows: RowWindows,
+    /// The whole gauge orbit direction, when the problem gives one ([`Problem::gauge_orbit`]).
+    orbit: Option<Vec<f64>>,
     hessian: Hessian,
     normal: NormalEquations,
     kkt: LiftedKkt,
@@ -114,16 +118,28 @@ impl SolverWorkspace {
             (m, g),
             "patterns of another shape"
         );
-        let windows = (0..m)
-            .map(|i| (jacobian.window(i).0, jacobian.window(i).1.len()))
-            .chain((0..g).map(|i| (gauge_rows.window(i).0, gauge_rows.window(i).1.len())));
-        let rows = RowWindows::new(n, windows);
-        let restoration_band = rows.max_window().saturating_sub(1);
+        let mut probe = vec![0.0; n];
+        let orbit = (g == 1 && problem.gauge_orbit(&vec![0.0; n], &mut probe)).then_some(probe);
+        let windows = |whole_orbit: bool| {
+            (0..m)
+                .map(|i| (jacobian.window(i).0, jacobian.window(i).1.len()))
+                .chain((0..g).map(|i| {
+                    if whole_orbit {
+                        (0, n)
+                    } else {
+                        (gauge_rows.window(i).0, gauge_rows.window(i).1.len())
+                    }
+                }))
+                .collect::<Vec<_>>()
+        };
+        let rows = RowWindows::new(n, windows(orbit.is_some()));
+        let kkt_rows = RowWindows::new(n, windows(false));
+        let restoration_band = kkt_rows.max_window().saturating_sub(1);
         let hessian = problem.hessian_pattern();
         let mut normal = NormalEquations::default();
-        normal.prepare(&rows);
+        normal.prepare(&rows, usize::from(orbit.is_some()));
         let mut kkt = LiftedKkt::default();
-        kkt.prepare(&hessian, &rows);
+        kkt.prepare(&hessian, &kkt_rows);
         Self {
             x: vec![0.0; n],
             multipliers: vec![0.0; m],
@@ -132,6 +148,8 @@ impl SolverWorkspace {
             jacobian,
             gauge_rows,
             rows,
+            kkt_rows,
+            orbit,
             hessian,
             normal,
             kkt,
@@ -283,7 +301,10 @@ fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
 /// Cauchy point: along a flat valley the Newton step is long and the Cauchy point short, and
 /// truncated conjugate gradients would crawl (hundreds of short steps at N = 50).
 fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
-    if !ws.kkt.factor(&ws.hessian, &ws.rows) {
+    if !ws
+        .kkt
+        .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref())
+    {
         return false;
     }
     let vec = &mut ws.vectors;
@@ -432,8 +453,16 @@ fn evaluate<P: Problem>(problem: &P, ws: &mut SolverWorkspace) -> (f64, f64, f64
     problem.gauge_rows(x, &mut ws.gauge_rows);
     let m = ws.multipliers.len();
     ws.rows.copy_rows_from(&ws.jacobian, 0);
-    ws.rows.copy_rows_from(&ws.gauge_rows, m);
-    ws.normal.factor(&ws.rows);
+    ws.kkt_rows.copy_rows_from(&ws.jacobian, 0);
+    ws.kkt_rows.copy_rows_from(&ws.gauge_rows, m);
+    match &mut ws.orbit {
+        Some(orbit) => {
+            problem.gauge_orbit(x, orbit);
+            ws.rows.window_mut(m).1.copy_from_slice(orbit);
+        }
+        None => ws.rows.copy_rows_from(&ws.gauge_rows, m),
+    }
+    ws.normal.factor(&ws.rows, usize::from(ws.orbit.is_some()));
     let stationarity = &mut ws.vectors.spare;
     stationarity.copy_from_slice(&ws.gradient);
     if ws
