@@ -155,13 +155,34 @@ pub fn time_case(
     budget: Duration,
 ) -> Result<Timing, Error> {
     let first = case.solve(options)?;
+    let converged = first.report.status == crate::Status::Converged;
+    repeat(
+        min_repetitions,
+        budget,
+        first.report.iterations,
+        converged,
+        || {
+            std::hint::black_box(case.solve(options)?);
+            Ok(true)
+        },
+    )
+}
+
+/// Runs `solve` until `budget` is spent (at least `min_repetitions` times, at most 100 000)
+/// and summarizes the times; `converged` stays true while every solve says it converged.
+fn repeat(
+    min_repetitions: usize,
+    budget: Duration,
+    iterations: usize,
+    mut converged: bool,
+    mut solve: impl FnMut() -> Result<bool, Error>,
+) -> Result<Timing, Error> {
     let mut times = Vec::new();
     let started = Instant::now();
     while times.len() < min_repetitions.max(1) || started.elapsed() < budget {
         let t = Instant::now();
-        let r = case.solve(options)?;
+        converged &= solve()?;
         times.push(t.elapsed());
-        std::hint::black_box(r);
         if times.len() >= 100_000 {
             break;
         }
@@ -171,9 +192,9 @@ pub fn time_case(
     Ok(Timing {
         median: at(0.5),
         p90: at(0.9),
-        iterations: first.report.iterations,
+        iterations,
         repetitions: times.len(),
-        converged: first.report.status == crate::Status::Converged,
+        converged,
     })
 }
 
@@ -191,30 +212,15 @@ pub fn time_tracking(
     let frames = [rod(n, sensors, 1.0)?, rod(n, sensors, 0.99)?];
     let mut tracker = Tracker::new(&frames[1], options)?;
     let first = tracker.update(&frames[0])?;
-    let (iterations, mut converged) = (
+    let (iterations, converged) = (
         first.iterations,
         first.termination == Termination::Converged,
     );
-    let mut times = Vec::new();
-    let started = Instant::now();
-    while times.len() < min_repetitions.max(1) || started.elapsed() < budget {
-        let frame = &frames[(times.len() + 1) % 2];
-        let t = Instant::now();
-        let report = tracker.update(frame)?;
-        times.push(t.elapsed());
-        converged &= report.termination == Termination::Converged;
-        if times.len() >= 100_000 {
-            break;
-        }
-    }
-    times.sort();
-    let at = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
-    Ok(Timing {
-        median: at(0.5),
-        p90: at(0.9),
-        iterations,
-        repetitions: times.len(),
-        converged,
+    let mut next = 0;
+    repeat(min_repetitions, budget, iterations, converged, || {
+        next = 1 - next;
+        let report = tracker.update(&frames[next])?;
+        Ok(report.termination == Termination::Converged)
     })
 }
 
