@@ -482,16 +482,21 @@ impl BandLu {
                 }
             }
             let diagonal = self.data[self.at(k, k)];
+            let width = self.width();
+            let count = last_col - k;
             for i in k + 1..=last_row {
                 let m = self.data[self.at(i, k)] / diagonal;
                 self.multipliers[k * kl + (i - k - 1)] = m;
                 if m == 0.0 {
                     continue;
                 }
+                // Row k's columns k+1..=last_col and row i's, as two disjoint slices.
                 let (row_k, row_i) = (self.at(k, k + 1), self.at(i, k + 1));
-                let count = last_col - k;
-                for d in 0..count {
-                    self.data[row_i + d] -= m * self.data[row_k + d];
+                let (head, tail) = self.data.split_at_mut(i * width);
+                let source = &head[row_k..row_k + count];
+                let target = &mut tail[row_i - i * width..row_i - i * width + count];
+                for (t, s) in target.iter_mut().zip(source) {
+                    *t -= m * s;
                 }
             }
         }
