@@ -3,11 +3,12 @@
 //!
 //! - N = 3 with vision only, IMU only, fusion and the paper's P23, cold and warm started, the
 //!   estimate alone and with the default sensor tests and posterior;
-//! - the growth with N for vision only and IMU only.
+//! - the growth with N for vision only and IMU only;
+//! - tracked frames (`Tracker::update`, warm, in place): divan's allocation count is zero.
 
 use divan::Bencher;
-use phshape::benchmark::{estimate_only, Case, Sensors};
-use phshape::ReconstructOptions;
+use phshape::benchmark::{estimate_only, rod, Case, Sensors};
+use phshape::{ReconstructOptions, Tracker};
 
 /// Counts allocations per solve too (divan prints them beside the times).
 #[global_allocator]
@@ -45,9 +46,37 @@ fn n3_warm_with_tests_and_posterior(bencher: Bencher, sensors: Sensors) {
     bench_case(bencher, 3, sensors, true, ReconstructOptions::default());
 }
 
-/// Segment counts of the growth benchmarks (larger N take seconds per solve until the banded
-/// solver lands; `phshape bench --segments ...` reaches them).
+/// Segment counts of the growth benchmarks (`phshape bench` also times 100 and 200).
 const SEGMENTS: [usize; 5] = [3, 6, 12, 25, 50];
+
+/// Frames alternating between two bends of the rod, each a warm solve.
+fn bench_tracking(bencher: Bencher, n: usize, sensors: Sensors) {
+    let frames = [
+        rod(n, sensors, 1.0).expect("frame"),
+        rod(n, sensors, 0.99).expect("frame"),
+    ];
+    let mut tracker = Tracker::new(&frames[1], &estimate_only()).expect("tracker");
+    let mut next = 0;
+    bencher.bench_local(|| {
+        next = 1 - next;
+        tracker.update(&frames[next]).expect("tracks").iterations
+    });
+}
+
+#[divan::bench(args = MIXES)]
+fn n3_tracked(bencher: Bencher, sensors: Sensors) {
+    bench_tracking(bencher, 3, sensors);
+}
+
+#[divan::bench(args = SEGMENTS, sample_count = 20)]
+fn vision_tracked(bencher: Bencher, n: usize) {
+    bench_tracking(bencher, n, Sensors::Vision);
+}
+
+#[divan::bench(args = SEGMENTS, sample_count = 20)]
+fn imu_tracked(bencher: Bencher, n: usize) {
+    bench_tracking(bencher, n, Sensors::Imu);
+}
 
 #[divan::bench(args = SEGMENTS, sample_count = 20)]
 fn vision_cold(bencher: Bencher, n: usize) {
