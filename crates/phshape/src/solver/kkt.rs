@@ -308,6 +308,9 @@ pub(super) struct LiftedKkt {
     /// extra solves `Z = K^{-1} [e_q, d]` and the 2 x 2 capacitance matrix.
     woodbury: bool,
     chain_rows: usize,
+    /// The chain added densely instead of lifted (short chains), and its running sums.
+    dense_chain: bool,
+    running: Vec<f64>,
     delta: Vec<f64>,
     z: [Vec<f64>; 2],
     capacitance_inverse: [[f64; 2]; 2],
@@ -376,18 +379,68 @@ impl LiftedKkt {
         for k in s..c {
             bandwidth = bandwidth.max(pos[n + r + k].abs_diff(pos[n + r + k - s]));
         }
+        // A short chain is cheaper unlifted: its dense `G^T L^T D L G` added to a KKT
+        // system without the chain rows, factored as a full matrix (N = 3 vision: order 24
+        // against a band of order 33 and width 23, a quarter of the flops).
+        let lifted_cost = (n + r + c) * bandwidth * 2 * bandwidth;
+        let dense_cost = 2 * (n + r).pow(3) / 3;
+        self.dense_chain = c > 0 && dense_cost < lifted_cost;
+        let size = if self.dense_chain {
+            self.position.truncate(n + r);
+            for (j, p) in self.position.iter_mut().enumerate() {
+                *p = j;
+            }
+            bandwidth = n + r - 1;
+            self.running.resize(s * n, 0.0);
+            n + r
+        } else {
+            n + r + c
+        };
         if self.bandwidth == 0 && self.work.is_empty() {
             self.lu
-                .reserve(n + r + c, bandwidth + BAND_MARGIN, bandwidth + BAND_MARGIN);
+                .reserve(size, bandwidth + BAND_MARGIN, bandwidth + BAND_MARGIN);
         }
         self.bandwidth = bandwidth;
-        self.chain_rows = c;
-        self.work.resize(n + r + c, 0.0);
-        self.full.resize(n + r + c, 0.0);
+        self.chain_rows = if self.dense_chain { 0 } else { c };
+        self.work.resize(size, 0.0);
+        self.full.resize(size, 0.0);
         for z in &mut self.z {
-            z.resize(n + r + c, 0.0);
+            z.resize(size, 0.0);
         }
         self.delta.resize(n, 0.0);
+    }
+
+    /// `G^T L^T D L G` added to the leading `n x n` block of the factorization, densely: for
+    /// each coordinate the running sum `(L G)_j` of the chain's rows and its weighted outer
+    /// product.
+    fn add_dense_chain(&mut self, w: &Hessian) {
+        let (n, chain) = (w.dim(), &w.chain);
+        let s = chain.group_size();
+        self.running.fill(0.0);
+        for group in 0..chain.num_groups() {
+            let weight = chain.weights()[group];
+            for axis in 0..s {
+                let (start, values) = chain.rows().window(group * s + axis);
+                let running = &mut self.running[axis * n..(axis + 1) * n];
+                for (r, v) in running[start..start + values.len()].iter_mut().zip(values) {
+                    *r += v;
+                }
+                let end = start + values.len();
+                let support = running[..end]
+                    .iter()
+                    .rposition(|v| *v != 0.0)
+                    .map_or(0, |i| i + 1);
+                for (i, &vi) in running[..support].iter().enumerate() {
+                    let ri = weight * vi;
+                    if ri == 0.0 {
+                        continue;
+                    }
+                    for (j, &vj) in running[..support].iter().enumerate() {
+                        self.lu.add(i, j, ri * vj);
+                    }
+                }
+            }
+        }
     }
 
     /// Orders the system and sizes every buffer for it (done by the first factorization
@@ -466,7 +519,7 @@ impl LiftedKkt {
         let (n, r) = (w.dim(), a.nrows());
         let chain = &w.chain;
         let c = chain.rows().nrows();
-        let size = n + r + c;
+        let size = self.work.len();
         self.lu.reset(size, self.bandwidth, self.bandwidth);
         let pos = &self.position;
         let hb = w.band.bandwidth();
@@ -493,20 +546,24 @@ impl LiftedKkt {
             }
         };
         put_rows(n, a);
-        put_rows(n + r, chain.rows());
-        // -T, T = L^{-1} D^{-1} L^{-T}.
-        let s = chain.group_size();
-        let inverse = |group: usize| 1.0 / chain.weights()[group];
-        for k in 0..c {
-            let group = k / s;
-            let mut diagonal = inverse(group);
-            if group > 0 {
-                diagonal += inverse(group - 1);
-                let v = inverse(group - 1);
-                self.lu.add(pos[n + r + k], pos[n + r + k - s], v);
-                self.lu.add(pos[n + r + k - s], pos[n + r + k], v);
+        if self.dense_chain {
+            self.add_dense_chain(w);
+        } else {
+            put_rows(n + r, chain.rows());
+            // -T, T = L^{-1} D^{-1} L^{-T}.
+            let s = chain.group_size();
+            let inverse = |group: usize| 1.0 / chain.weights()[group];
+            for k in 0..c {
+                let group = k / s;
+                let mut diagonal = inverse(group);
+                if group > 0 {
+                    diagonal += inverse(group - 1);
+                    let v = inverse(group - 1);
+                    self.lu.add(pos[n + r + k], pos[n + r + k - s], v);
+                    self.lu.add(pos[n + r + k - s], pos[n + r + k], v);
+                }
+                self.lu.add(pos[n + r + k], pos[n + r + k], -diagonal);
             }
-            self.lu.add(pos[n + r + k], pos[n + r + k], -diagonal);
         }
         self.ok = size > 0 && self.lu.factor();
         self.ok
@@ -607,8 +664,14 @@ mod tests {
                 error < 1e-9 * expected.amax().max(1.0),
                 "blocks {blocks}: {error}"
             );
-            // The band does not grow with the number of blocks.
-            assert!(lifted.bandwidth <= 40, "bandwidth {}", lifted.bandwidth);
+            // The band does not grow with the number of blocks (short chains are factored
+            // densely).
+            assert!(
+                lifted.dense_chain || lifted.bandwidth <= 40,
+                "bandwidth {}",
+                lifted.bandwidth
+            );
+            assert_eq!(lifted.dense_chain, blocks < 6, "blocks {blocks}");
         }
     }
 
