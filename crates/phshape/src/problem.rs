@@ -379,8 +379,9 @@ impl Markers {
         }
     }
 
-    /// The links' curvature `sum_l s_l hess g_l` into the band and, unless `gauss_newton`
-    /// only wants that, the chain's rows and weights.
+    /// The chain's rows (the link gradients) and weights into `hessian.chain`, and, when
+    /// `curvature` (the exact Hessian; the Gauss-Newton one leaves it out), the links'
+    /// curvature `sum_l s_l hess g_l` into the band.
     fn add_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
         if curvature {
             let mut s = self.scratch.borrow_mut();
