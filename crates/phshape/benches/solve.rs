@@ -46,8 +46,8 @@ fn n3_warm_with_tests_and_posterior(bencher: Bencher, sensors: Sensors) {
     bench_case(bencher, 3, sensors, true, ReconstructOptions::default());
 }
 
-/// Segment counts of the growth benchmarks (`phshape bench` also times 100 and 200).
-const SEGMENTS: [usize; 5] = [3, 6, 12, 25, 50];
+/// Segment counts of the growth benchmarks.
+const SEGMENTS: [usize; 7] = [3, 6, 12, 25, 50, 100, 200];
 
 /// Frames alternating between two bends of the rod, each a warm solve.
 fn bench_tracking(bencher: Bencher, n: usize, sensors: Sensors) {
@@ -68,27 +68,27 @@ fn n3_tracked(bencher: Bencher, sensors: Sensors) {
     bench_tracking(bencher, 3, sensors);
 }
 
-#[divan::bench(args = SEGMENTS, sample_count = 20)]
+#[divan::bench(args = SEGMENTS, sample_count = 10)]
 fn vision_tracked(bencher: Bencher, n: usize) {
     bench_tracking(bencher, n, Sensors::Vision);
 }
 
-#[divan::bench(args = SEGMENTS, sample_count = 20)]
+#[divan::bench(args = SEGMENTS, sample_count = 10)]
 fn imu_tracked(bencher: Bencher, n: usize) {
     bench_tracking(bencher, n, Sensors::Imu);
 }
 
-#[divan::bench(args = SEGMENTS, sample_count = 20)]
+#[divan::bench(args = SEGMENTS, sample_count = 10)]
 fn vision_cold(bencher: Bencher, n: usize) {
     bench_case(bencher, n, Sensors::Vision, false, estimate_only());
 }
 
-#[divan::bench(args = SEGMENTS, sample_count = 20)]
+#[divan::bench(args = SEGMENTS, sample_count = 10)]
 fn imu_cold(bencher: Bencher, n: usize) {
     bench_case(bencher, n, Sensors::Imu, false, estimate_only());
 }
 
-#[divan::bench(args = SEGMENTS, sample_count = 20)]
+#[divan::bench(args = SEGMENTS, sample_count = 10)]
 fn imu_warm(bencher: Bencher, n: usize) {
     bench_case(bencher, n, Sensors::Imu, true, estimate_only());
 }
