@@ -89,6 +89,8 @@ pub struct SolverWorkspace {
     hessian: Hessian,
     normal: NormalEquations,
     kkt: LiftedKkt,
+    /// Whether `kkt` holds a valid factorization for the current iterate.
+    kkt_factored: bool,
     trial_x: Vec<f64>,
     trial_constraints: Vec<f64>,
     correction_constraints: Vec<f64>,
@@ -153,6 +155,7 @@ impl SolverWorkspace {
             hessian,
             normal,
             kkt,
+            kkt_factored: false,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
             correction_constraints: vec![0.0; m],
@@ -300,11 +303,16 @@ fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
 /// A Newton step longer than `radius` is cut back along the dogleg from the null-space
 /// Cauchy point: along a flat valley the Newton step is long and the Cauchy point short, and
 /// truncated conjugate gradients would crawl (hundreds of short steps at N = 50).
-fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
-    if !ws
-        .kkt
-        .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref())
-    {
+///
+/// `refactor` is false after a rejected step: the iterate, hence the factorization, is the
+/// same.
+fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool) -> bool {
+    if refactor {
+        ws.kkt_factored = ws
+            .kkt
+            .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref());
+    }
+    if !ws.kkt_factored {
         return false;
     }
     let vec = &mut ws.vectors;
@@ -603,6 +611,9 @@ pub fn solve<P: Problem>(
     };
 
     let (mut f, mut violation, mut optimality) = evaluate(problem, ws);
+    // After a rejected step the iterate and its multipliers are unchanged: the Hessian and
+    // the KKT factorization are reused, and only the steps for the smaller radius are solved.
+    let mut fresh = true;
     for iteration in restoration_steps..=options.max_iterations {
         report.iterations = iteration;
         report.objective = f;
@@ -656,7 +667,9 @@ pub fn solve<P: Problem>(
             break;
         }
 
-        problem.lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
+        if fresh {
+            problem.lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
+        }
         normal_step(ws, NORMAL_SHARE * radius);
         {
             let vec = &mut ws.vectors;
@@ -667,7 +680,8 @@ pub fn solve<P: Problem>(
         }
         let v_sq = dot(&ws.vectors.v, &ws.vectors.v);
         let t_radius = (radius * radius - v_sq).max(0.0).sqrt();
-        if !newton_tangential_step(ws, t_radius) {
+        let refactor = std::mem::replace(&mut fresh, false);
+        if !newton_tangential_step(ws, t_radius, refactor) {
             tangential_step(ws, t_radius);
         }
         let vec = &mut ws.vectors;
@@ -763,6 +777,7 @@ pub fn solve<P: Problem>(
             let _ = trial_merit;
             std::mem::swap(&mut ws.x, &mut ws.trial_x);
             (f, violation, optimality) = evaluate(problem, ws);
+            fresh = true;
         }
     }
     report
