@@ -932,18 +932,18 @@ impl Problem for ReconstructionProblem {
     /// local gauge row: its measurement constraints have several solution branches, the path
     /// decides which one a solve reaches, and with the whole orbit one public case
     /// (spatial_two_plane P234) reached a branch of five times the bending energy.
-    fn gauge_orbit(&self, x: &[f64], orbit: &mut [f64]) -> bool {
+    fn has_gauge_orbit(&self) -> bool {
         let lengths_only = self
             .kinds
             .iter()
             .all(|k| matches!(k, ConstraintKind::Length { .. }));
-        if self.layout.mode == Mode::Planar || !lengths_only {
-            return false;
-        }
+        self.layout.mode == Mode::Spatial && lengths_only
+    }
+
+    fn gauge_orbit(&self, x: &[f64], orbit: &mut [f64]) {
         for (o, v) in orbit.chunks_exact_mut(4).zip(x.chunks_exact(4)) {
             o.copy_from_slice(&[-v[1], v[0], -v[3], v[2]]);
         }
-        true
     }
 
     /// The gauge `(a_k, b_k) -> e^{i phi} (a_k, b_k)` (method section 3.2): the step is kept
@@ -1132,5 +1132,21 @@ mod tests {
             .collect();
         let dot: f64 = rows.row(0).iter().zip(&orbit).map(|(r, o)| r * o).sum();
         assert!(dot > 0.1);
+        // The exact problem keeps the local row; the noise-aware one gives the whole orbit.
+        assert!(!problem.has_gauge_orbit());
+        let map = ReconstructionProblem::map(
+            layout,
+            &m,
+            1.0,
+            Selection {
+                positions: true,
+                tangents: true,
+            },
+            &NoiseModel::default(),
+        );
+        assert!(map.has_gauge_orbit());
+        let mut whole = vec![0.0; map.num_variables()];
+        map.gauge_orbit(&x, &mut whole);
+        assert_eq!(whole, orbit);
     }
 }

@@ -79,13 +79,15 @@ pub trait Problem {
     /// Writes the gauge rows at `x` (`num_gauge_rows() x n`): each row `g` constrains the step
     /// to `g . d = 0`. It must not be orthogonal to the symmetry's orbit direction.
     fn gauge_rows(&self, _x: &[f64], _rows: &mut RowWindows) {}
-    /// The whole orbit direction of the (single) gauge symmetry at `x` into `orbit`
-    /// (length `n`), when the gauge rows are local stand-ins for it: the step is then also
-    /// kept orthogonal to the orbit. `false` (the default) when the gauge rows are the whole
-    /// constraint.
-    fn gauge_orbit(&self, _x: &[f64], _orbit: &mut [f64]) -> bool {
+    /// Whether the (single) gauge row stands in for a whole orbit ([`Problem::gauge_orbit`]):
+    /// the step is then kept orthogonal to the orbit, and the gauge row only anchors the
+    /// banded factorization. Default: no.
+    fn has_gauge_orbit(&self) -> bool {
         false
     }
+    /// The whole orbit direction of the gauge symmetry at `x` into `orbit` (length `n`), for
+    /// problems with [`Problem::has_gauge_orbit`].
+    fn gauge_orbit(&self, _x: &[f64], _orbit: &mut [f64]) {}
 }
 
 /// Solver settings. Tolerances are in the problem's own units.

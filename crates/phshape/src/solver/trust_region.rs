@@ -120,8 +120,7 @@ impl SolverWorkspace {
             (m, g),
             "patterns of another shape"
         );
-        let mut probe = vec![0.0; n];
-        let orbit = (g == 1 && problem.gauge_orbit(&vec![0.0; n], &mut probe)).then_some(probe);
+        let orbit = (g == 1 && problem.has_gauge_orbit()).then(|| vec![0.0; n]);
         let windows = |whole_orbit: bool| {
             (0..m)
                 .map(|i| (jacobian.window(i).0, jacobian.window(i).1.len()))
