@@ -45,10 +45,13 @@ pub(super) struct NormalEquations {
     normal: Option<SymmetricBand>,
     cholesky: BandCholesky,
     ok: bool,
-    /// Scratch: rows (sorted), rows, rows, columns.
+    /// A right-hand side in band (sorted) order.
     sorted: Vec<f64>,
+    /// The residual of iterative refinement.
     rows: Vec<f64>,
+    /// The right-hand side a projection, correction or multiplier estimate builds.
     input: Vec<f64>,
+    /// `A^T y`.
     columns: Vec<f64>,
     /// Trailing rows of `A` that are dense (a whole gauge orbit), bordered onto the band:
     /// `J G^T` and its band solve, and the Schur complement `G G^T - G J^T (J J^T)^{-1} J G^T`.
