@@ -310,6 +310,9 @@ pub(super) struct LiftedKkt {
     /// (`d` = orbit - local row), solved by the Sherman-Morrison-Woodbury formula from two
     /// extra solves `Z = K^{-1} [e_q, d]` and the 2 x 2 capacitance matrix.
     woodbury: bool,
+    /// Whether factorizations bring a whole-orbit gauge row (chooses the dense storage of
+    /// small systems).
+    orbit_expected: bool,
     chain_rows: usize,
     /// The chain added densely instead of lifted (short chains), and its running sums.
     dense_chain: bool,
@@ -399,6 +402,12 @@ impl LiftedKkt {
         } else {
             n + r + c
         };
+        // With a whole-orbit gauge row, a system whose band already spans half its order is
+        // stored densely: the dense row then goes in directly, cheaper than the two extra
+        // solves of the Woodbury correction.
+        if self.orbit_expected && size <= 2 * (bandwidth + 1) {
+            bandwidth = size - 1;
+        }
         if self.bandwidth == 0 && self.work.is_empty() {
             self.lu
                 .reserve(size, bandwidth + BAND_MARGIN, bandwidth + BAND_MARGIN);
@@ -447,8 +456,9 @@ impl LiftedKkt {
     }
 
     /// Orders the system and sizes every buffer for it (done by the first factorization
-    /// otherwise).
-    pub fn prepare(&mut self, w: &Hessian, a: &RowWindows) {
+    /// otherwise); `orbit` says whether factorizations will bring a whole-orbit gauge row.
+    pub fn prepare(&mut self, w: &Hessian, a: &RowWindows, orbit: bool) {
+        self.orbit_expected = orbit;
         self.reorder(w, a);
         let size = self.work.len();
         self.lu.reset(size, self.bandwidth, self.bandwidth);
@@ -469,21 +479,34 @@ impl LiftedKkt {
     /// row of `a` is a local stand-in for the gauge and the system solved is the one with
     /// `orbit` (length `n`) in its place. `false` if singular.
     pub fn factor(&mut self, w: &Hessian, a: &RowWindows, orbit: Option<&[f64]>) -> bool {
-        if !self.factor_local(w, a) {
+        self.woodbury = false;
+        let n = w.dim();
+        if let Some(orbit) = orbit {
+            // `delta` = orbit - local row: the change from the factored system to the wanted one.
+            self.delta.resize(n, 0.0);
+            self.delta.copy_from_slice(orbit);
+            let (start, local) = a.window(a.nrows() - 1);
+            for (d, l) in self.delta[start..start + local.len()].iter_mut().zip(local) {
+                *d -= l;
+            }
+        }
+        if self.orbit_expected != orbit.is_some() {
+            self.orbit_expected = orbit.is_some();
+            self.signature.clear();
+        }
+        self.reorder(w, a);
+        // A system as wide as it is long is stored densely: the orbit row goes in directly,
+        // without the two extra solves of the correction.
+        let dense = self.bandwidth + 1 >= self.work.len();
+        let direct = orbit.is_some() && dense;
+        if !self.factor_local(w, a, direct) {
             return false;
         }
-        self.woodbury = false;
-        let Some(orbit) = orbit else {
+        if orbit.is_none() || direct {
             return true;
-        };
-        let (n, size) = (w.dim(), self.work.len());
-        let q = n + a.nrows() - 1;
-        self.delta.resize(n, 0.0);
-        self.delta.copy_from_slice(orbit);
-        let (start, local) = a.window(a.nrows() - 1);
-        for (d, l) in self.delta[start..start + local.len()].iter_mut().zip(local) {
-            *d -= l;
         }
+        let size = self.work.len();
+        let q = n + a.nrows() - 1;
         let mut z = std::mem::take(&mut self.z);
         for (k, zk) in z.iter_mut().enumerate() {
             zk.clear();
@@ -517,7 +540,9 @@ impl LiftedKkt {
         true
     }
 
-    fn factor_local(&mut self, w: &Hessian, a: &RowWindows) -> bool {
+    /// Assembles and factors the system with the rows `a`, plus `delta` on the last row and
+    /// column (the whole orbit in place of the local gauge row) when `with_delta`.
+    fn factor_local(&mut self, w: &Hessian, a: &RowWindows, with_delta: bool) -> bool {
         self.reorder(w, a);
         let (n, r) = (w.dim(), a.nrows());
         let chain = &w.chain;
@@ -566,6 +591,16 @@ impl LiftedKkt {
                     self.lu.add(pos[n + r + k - s], pos[n + r + k], v);
                 }
                 self.lu.add(pos[n + r + k], pos[n + r + k], -diagonal);
+            }
+        }
+        if with_delta {
+            let pos = &self.position;
+            let q = pos[n + r - 1];
+            for (j, &d) in self.delta.iter().enumerate() {
+                if d != 0.0 {
+                    self.lu.add(q, pos[j], d);
+                    self.lu.add(pos[j], q, d);
+                }
             }
         }
         self.ok = size > 0 && self.lu.factor();
@@ -700,7 +735,15 @@ mod tests {
 
     #[test]
     fn a_whole_orbit_row_gives_the_dense_newton_step() {
-        let (w, a) = system(9, 7);
+        // 3 blocks: a dense system, the orbit row put in directly; 12: a band, corrected by
+        // Sherman-Morrison-Woodbury.
+        for blocks in [3, 12] {
+            whole_orbit_case(blocks);
+        }
+    }
+
+    fn whole_orbit_case(blocks: usize) {
+        let (w, a) = system(blocks, 7);
         let (dense_rows, orbit) = with_dense_last_row(&a, 8);
         let (n, r) = (w.dim(), a.nrows());
         let dense_a = dense_rows.to_dense();
@@ -714,10 +757,14 @@ mod tests {
         let expected = kkt.lu().solve(&full).expect("nonsingular");
         let mut lifted = LiftedKkt::default();
         assert!(lifted.factor(&w, &a, Some(&orbit)));
+        assert_eq!(lifted.woodbury, blocks > 6, "blocks {blocks}");
         let mut t = vec![0.0; n];
         assert!(lifted.solve(&rhs, &mut t));
         let error = (DVector::from_vec(t.clone()) - expected.rows(0, n)).amax();
-        assert!(error < 1e-9 * expected.amax().max(1.0), "{error}");
+        assert!(
+            error < 1e-9 * expected.amax().max(1.0),
+            "blocks {blocks}: {error}"
+        );
         assert!(
             dot(&orbit, &t).abs() < 1e-9,
             "the step is orthogonal to the orbit"

@@ -140,7 +140,7 @@ impl SolverWorkspace {
         let mut normal = NormalEquations::default();
         normal.prepare(&rows, usize::from(orbit.is_some()));
         let mut kkt = LiftedKkt::default();
-        kkt.prepare(&hessian, &kkt_rows);
+        kkt.prepare(&hessian, &kkt_rows, orbit.is_some());
         Self {
             x: vec![0.0; n],
             multipliers: vec![0.0; m],
