@@ -449,13 +449,23 @@ fn tangential_step(ws: &mut SolverWorkspace, radius: f64) {
 }
 
 /// Evaluates `f`, `grad f`, `c`, `J`, the gauge rows and the least-squares multipliers at
-/// `ws.x` and factors the normal equations of `[J; G]`; returns
+/// `ws.x` (`f` and `c` only without `known`: after an accepted step they are the trial's,
+/// already in `ws.constraints`) and factors the normal equations of `[J; G]`; returns
 /// `(f, |c|_inf, |grad f + J^T lambda + G^T mu|_inf)`.
-fn evaluate<P: Problem>(problem: &P, ws: &mut SolverWorkspace) -> (f64, f64, f64) {
+fn evaluate<P: Problem>(
+    problem: &P,
+    ws: &mut SolverWorkspace,
+    known: Option<f64>,
+) -> (f64, f64, f64) {
     let x = &ws.x;
-    let f = problem.objective(x);
+    let f = match known {
+        Some(f) => f,
+        None => {
+            problem.constraints(x, &mut ws.constraints);
+            problem.objective(x)
+        }
+    };
     problem.objective_gradient(x, &mut ws.gradient);
-    problem.constraints(x, &mut ws.constraints);
     problem.constraint_jacobian(x, &mut ws.jacobian);
     problem.gauge_rows(x, &mut ws.gauge_rows);
     let m = ws.multipliers.len();
@@ -556,10 +566,11 @@ fn restore_feasibility<P: Problem>(
     steps
 }
 
-/// `f + penalty |c|` at `x`, the constraints left in `c`.
-fn merit_at<P: Problem>(problem: &P, penalty: f64, x: &[f64], c: &mut [f64]) -> f64 {
+/// `(f, f + penalty |c|)` at `x`, the constraints left in `c`.
+fn merit_at<P: Problem>(problem: &P, penalty: f64, x: &[f64], c: &mut [f64]) -> (f64, f64) {
     problem.constraints(x, c);
-    problem.objective(x) + penalty * norm(c)
+    let f = problem.objective(x);
+    (f, f + penalty * norm(c))
 }
 
 /// Minimizes `problem` from `x0`. The solution and multipliers stay in `workspace`.
@@ -609,7 +620,7 @@ pub fn solve<P: Problem>(
         optimality_residual: f64::NAN,
     };
 
-    let (mut f, mut violation, mut optimality) = evaluate(problem, ws);
+    let (mut f, mut violation, mut optimality) = evaluate(problem, ws, None);
     // After a rejected step the iterate and its multipliers are unchanged: the Hessian and
     // the KKT factorization are reused, and only the steps for the smaller radius are solved.
     let mut fresh = true;
@@ -710,7 +721,8 @@ pub fn solve<P: Problem>(
         for ((t, x), d) in ws.trial_x.iter_mut().zip(&ws.x).zip(&vec.d) {
             *t = x + d;
         }
-        let mut trial_merit = merit_at(problem, penalty, &ws.trial_x, &mut ws.trial_constraints);
+        let (mut trial_f, trial_merit) =
+            merit_at(problem, penalty, &ws.trial_x, &mut ws.trial_constraints);
         let roundoff = 1e-15 * merit.abs().max(1e-300) * 10.0;
         let ratio_of = |trial: f64| {
             if predicted <= roundoff {
@@ -742,12 +754,13 @@ pub fn solve<P: Problem>(
             for (c, t) in correction.iter_mut().zip(&ws.trial_x) {
                 *c += t;
             }
-            let soc_merit = merit_at(problem, penalty, correction, &mut ws.correction_constraints);
+            let (soc_f, soc_merit) =
+                merit_at(problem, penalty, correction, &mut ws.correction_constraints);
             if soc_merit.is_finite() && ratio_of(soc_merit) >= ACCEPT_RATIO {
                 ws.trial_x.copy_from_slice(correction);
                 ws.trial_constraints
                     .copy_from_slice(&ws.correction_constraints);
-                trial_merit = soc_merit;
+                trial_f = soc_f;
                 ratio = ratio_of(soc_merit);
                 corrected = true;
             }
@@ -773,9 +786,10 @@ pub fn solve<P: Problem>(
             });
         }
         if accepted {
-            let _ = trial_merit;
+            // The trial's objective and constraints are those of the new iterate.
             std::mem::swap(&mut ws.x, &mut ws.trial_x);
-            (f, violation, optimality) = evaluate(problem, ws);
+            std::mem::swap(&mut ws.constraints, &mut ws.trial_constraints);
+            (f, violation, optimality) = evaluate(problem, ws, Some(trial_f));
             fresh = true;
         }
     }
