@@ -476,10 +476,11 @@ impl BandLu {
                 return false;
             }
             if pivot != k {
-                for j in k..=last_col {
-                    let (a, b) = (self.at(k, j), self.at(pivot, j));
-                    self.data.swap(a, b);
-                }
+                // Columns k..=last_col of rows k and pivot (> k), as two disjoint slices.
+                let count = last_col - k + 1;
+                let (a, b) = (self.at(k, k), self.at(pivot, k));
+                let (head, tail) = self.data.split_at_mut(b);
+                head[a..a + count].swap_with_slice(&mut tail[..count]);
             }
             let diagonal = self.data[self.at(k, k)];
             let width = self.width();
