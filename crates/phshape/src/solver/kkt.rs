@@ -12,8 +12,14 @@
 //!   columns it touches, is a band whose width does not grow with the number of segments; it
 //!   is factored by [`BandLu`] with partial pivoting (the matrix is indefinite).
 //!
-//! Both keep their ordering while the row windows stay put (the gauge row moves only when
-//! the largest coefficient pair changes) and reuse every buffer.
+//! The gauge (method note 3.2) can be a whole orbit, a dense row. The normal equations
+//! border it onto the band (a Schur complement). The KKT system is factored with a local
+//! stand-in row and corrected by Sherman-Morrison-Woodbury (a rank-two change: two extra
+//! solves and a 2 x 2 system), or, for systems small enough to be stored densely, takes the
+//! dense row directly. Short chains are likewise added densely instead of lifted.
+//!
+//! Both keep their ordering while the row windows stay put (the local gauge row moves only
+//! when the largest coefficient pair changes) and reuse every buffer.
 
 use super::hessian::Hessian;
 use super::sparse::{dot, BandCholesky, BandLu, RowWindows, SymmetricBand};
