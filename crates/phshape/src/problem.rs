@@ -973,6 +973,12 @@ mod tests {
     use nalgebra::Vector3;
     use rand::{Rng, SeedableRng};
 
+    /// Every measurement used.
+    const ALL_SENSORS: Selection = Selection {
+        positions: true,
+        tangents: true,
+    };
+
     fn measurements(n: usize, planar: bool, seed: u64) -> Measurements {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let z = |rng: &mut rand::rngs::StdRng| {
@@ -1006,15 +1012,7 @@ mod tests {
                     num_segments: n,
                 };
                 let m = measurements(n, planar, 40 + n as u64);
-                let problem = ReconstructionProblem::exact(
-                    layout,
-                    &m,
-                    1.3,
-                    Selection {
-                        positions: true,
-                        tangents: true,
-                    },
-                );
+                let problem = ReconstructionProblem::exact(layout, &m, 1.3, ALL_SENSORS);
                 let mut rng = rand::rngs::StdRng::seed_from_u64(7 + n as u64);
                 let x: Vec<f64> = (0..problem.num_variables())
                     .map(|_| rng.gen_range(-2.0..2.0))
@@ -1048,16 +1046,7 @@ mod tests {
                     energy,
                     sigma_length_mm,
                 };
-                let problem = ReconstructionProblem::map(
-                    layout,
-                    &m,
-                    1.1,
-                    Selection {
-                        positions: true,
-                        tangents: true,
-                    },
-                    &noise,
-                );
+                let problem = ReconstructionProblem::map(layout, &m, 1.1, ALL_SENSORS, &noise);
                 let hard = if sigma_length_mm.is_some() { 0 } else { 3 };
                 assert_eq!(
                     problem.num_constraints(),
@@ -1082,15 +1071,7 @@ mod tests {
             num_segments: 4,
         };
         let m = measurements(4, false, 3);
-        let problem = ReconstructionProblem::exact(
-            layout,
-            &m,
-            1.0,
-            Selection {
-                positions: true,
-                tangents: true,
-            },
-        );
+        let problem = ReconstructionProblem::exact(layout, &m, 1.0, ALL_SENSORS);
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let x: Vec<f64> = (0..problem.num_variables())
             .map(|_| rng.gen_range(-2.0..2.0))
@@ -1134,16 +1115,7 @@ mod tests {
         assert!(dot > 0.1);
         // The exact problem keeps the local row; the noise-aware one gives the whole orbit.
         assert!(!problem.has_gauge_orbit());
-        let map = ReconstructionProblem::map(
-            layout,
-            &m,
-            1.0,
-            Selection {
-                positions: true,
-                tangents: true,
-            },
-            &NoiseModel::default(),
-        );
+        let map = ReconstructionProblem::map(layout, &m, 1.0, ALL_SENSORS, &NoiseModel::default());
         assert!(map.has_gauge_orbit());
         let mut whole = vec![0.0; map.num_variables()];
         map.gauge_orbit(&x, &mut whole);

@@ -7,7 +7,6 @@
 //! windows are short and the assembled Jacobians and Hessians are banded.
 
 use crate::solver::SymmetricSink;
-use nalgebra::DMatrix;
 use std::sync::OnceLock;
 
 /// A quadratic form on a window of `x`.
@@ -249,24 +248,6 @@ impl LocalQuadratic {
         }
     }
 
-    /// `jacobian[(row, offset + i)] += scale * (grad q)_i`: the gradient as a Jacobian row.
-    pub fn add_gradient_to_row(
-        &self,
-        x: &[f64],
-        scale: f64,
-        jacobian: &mut DMatrix<f64>,
-        row: usize,
-    ) {
-        let w = self.window(x);
-        let nz = self.nonzeros();
-        for &(i, j, m) in &nz.matrix {
-            jacobian[(row, self.offset + i as usize)] += 2.0 * scale * m * w[j as usize];
-        }
-        for &(i, g) in &nz.linear {
-            jacobian[(row, self.offset + i as usize)] += scale * g;
-        }
-    }
-
     /// `row[offset - start + i] += scale * (grad q)_i`: the gradient into a row window that
     /// begins at column `start` and contains this form's window.
     pub fn add_gradient_to_window(&self, x: &[f64], scale: f64, start: usize, row: &mut [f64]) {
@@ -343,7 +324,7 @@ mod tests {
         }
         assert_eq!(grad[0], 0.0);
         assert_eq!(grad[4], 0.0);
-        let mut hess = DMatrix::zeros(5, 5);
+        let mut hess = nalgebra::DMatrix::zeros(5, 5);
         q.add_hessian(1.0, &mut hess);
         assert_eq!(hess, hess.transpose());
     }

@@ -66,8 +66,6 @@ pub(super) struct NormalEquations {
     coupling_solved: Vec<f64>,
     solution: Vec<f64>,
     schur: f64,
-    /// The regularization shift of the last factorization.
-    shift: f64,
 }
 
 impl NormalEquations {
@@ -151,8 +149,8 @@ impl NormalEquations {
             0.0
         };
         let diagonal = if r > 0 { normal.max_diagonal() } else { 0.0 };
-        self.shift = PROJECTION_REGULARIZATION * diagonal.max(border_norm).max(1e-300);
-        self.ok = r == 0 || self.cholesky.factor(normal, self.shift);
+        let shift = PROJECTION_REGULARIZATION * diagonal.max(border_norm).max(1e-300);
+        self.ok = r == 0 || self.cholesky.factor(normal, shift);
         if self.ok && border == 1 {
             let (sg, g) = a.window(r);
             for i in 0..r {
@@ -165,7 +163,7 @@ impl NormalEquations {
             );
             self.band_solve(&coupling, &mut solved);
             (self.coupling, self.coupling_solved) = (coupling, solved);
-            self.schur = border_norm + self.shift - dot(&self.coupling, &self.coupling_solved);
+            self.schur = border_norm + shift - dot(&self.coupling, &self.coupling_solved);
             self.ok = self.schur > 0.0 && self.schur.is_finite();
         }
     }
@@ -683,27 +681,32 @@ mod tests {
         (Hessian { band, chain }, a)
     }
 
+    /// The primal part of the solution of `[[W, A^T], [A, 0]] [t; y] = [rhs; 0]`, densely.
+    fn dense_newton_step(w: &DMatrix<f64>, a: &DMatrix<f64>, rhs: &[f64]) -> DVector<f64> {
+        let (n, r) = (w.nrows(), a.nrows());
+        let mut kkt = DMatrix::zeros(n + r, n + r);
+        kkt.view_mut((0, 0), (n, n)).copy_from(w);
+        kkt.view_mut((n, 0), (r, n)).copy_from(a);
+        kkt.view_mut((0, n), (n, r)).copy_from(&a.transpose());
+        let mut full = DVector::zeros(n + r);
+        full.rows_mut(0, n).copy_from_slice(rhs);
+        let solution = kkt.lu().solve(&full).expect("nonsingular");
+        solution.rows(0, n).into_owned()
+    }
+
     #[test]
     fn the_lifted_system_gives_the_dense_newton_step() {
         for (blocks, seed) in [(3, 1), (5, 2), (12, 3)] {
             let (w, a) = system(blocks, seed);
-            let (n, r) = (w.dim(), a.nrows());
-            let dense_w = w.to_dense();
-            let dense_a = a.to_dense();
-            let mut kkt = DMatrix::zeros(n + r, n + r);
-            kkt.view_mut((0, 0), (n, n)).copy_from(&dense_w);
-            kkt.view_mut((n, 0), (r, n)).copy_from(&dense_a);
-            kkt.view_mut((0, n), (n, r)).copy_from(&dense_a.transpose());
+            let n = w.dim();
             let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
-            let mut full = DVector::zeros(n + r);
-            full.rows_mut(0, n).copy_from_slice(&rhs);
-            let expected = kkt.lu().solve(&full).expect("nonsingular");
+            let expected = dense_newton_step(&w.to_dense(), &a.to_dense(), &rhs);
 
             let mut lifted = LiftedKkt::default();
             assert!(lifted.factor(&w, &a, None));
             let mut t = vec![0.0; n];
             assert!(lifted.solve(&rhs, &mut t));
-            let error = (DVector::from_vec(t) - expected.rows(0, n)).amax();
+            let error = (DVector::from_vec(t) - &expected).amax();
             assert!(
                 error < 1e-9 * expected.amax().max(1.0),
                 "blocks {blocks}: {error}"
@@ -753,20 +756,14 @@ mod tests {
         let (dense_rows, orbit) = with_dense_last_row(&a, 8);
         let (n, r) = (w.dim(), a.nrows());
         let dense_a = dense_rows.to_dense();
-        let mut kkt = DMatrix::zeros(n + r, n + r);
-        kkt.view_mut((0, 0), (n, n)).copy_from(&w.to_dense());
-        kkt.view_mut((n, 0), (r, n)).copy_from(&dense_a);
-        kkt.view_mut((0, n), (n, r)).copy_from(&dense_a.transpose());
         let rhs: Vec<f64> = (0..n).map(|i| (0.7 * i as f64).sin()).collect();
-        let mut full = DVector::zeros(n + r);
-        full.rows_mut(0, n).copy_from_slice(&rhs);
-        let expected = kkt.lu().solve(&full).expect("nonsingular");
+        let expected = dense_newton_step(&w.to_dense(), &dense_a, &rhs);
         let mut lifted = LiftedKkt::default();
         assert!(lifted.factor(&w, &a, Some(&orbit)));
         assert_eq!(lifted.woodbury, blocks > 6, "blocks {blocks}");
         let mut t = vec![0.0; n];
         assert!(lifted.solve(&rhs, &mut t));
-        let error = (DVector::from_vec(t.clone()) - expected.rows(0, n)).amax();
+        let error = (DVector::from_vec(t.clone()) - &expected).amax();
         assert!(
             error < 1e-9 * expected.amax().max(1.0),
             "blocks {blocks}: {error}"

@@ -101,13 +101,6 @@ impl RowWindows {
         self.values.fill(value);
     }
 
-    /// Adds `value` at `(row, col)`, a column inside the row's window.
-    pub fn add(&mut self, row: usize, col: usize, value: f64) {
-        let start = self.starts[row];
-        debug_assert!(col >= start && col < start + self.lens[row]);
-        self.values[self.offsets[row] + col - start] += value;
-    }
-
     /// `out = self * x`.
     pub fn mul_vec(&self, x: &[f64], out: &mut [f64]) {
         for (row, o) in out.iter_mut().enumerate() {

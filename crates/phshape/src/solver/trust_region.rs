@@ -141,6 +141,9 @@ impl SolverWorkspace {
         normal.prepare(&rows, usize::from(orbit.is_some()));
         let mut kkt = LiftedKkt::default();
         kkt.prepare(&hessian, &kkt_rows, orbit.is_some());
+        let restoration = SymmetricBand::zeros(n, restoration_band);
+        let mut restoration_factor = BandCholesky::default();
+        restoration_factor.prepare(&restoration);
         Self {
             x: vec![0.0; n],
             multipliers: vec![0.0; m],
@@ -162,12 +165,8 @@ impl SolverWorkspace {
             row_values: vec![0.0; m + g],
             constraint_scratch: vec![0.0; m],
             vectors: Vectors::new(n),
-            restoration_factor: {
-                let mut factor = BandCholesky::default();
-                factor.prepare(&SymmetricBand::zeros(n, restoration_band));
-                factor
-            },
-            restoration: SymmetricBand::zeros(n, restoration_band),
+            restoration_factor,
+            restoration,
             history: Vec::new(),
         }
     }
