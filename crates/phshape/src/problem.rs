@@ -12,9 +12,14 @@ use crate::constraints::{
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
 use crate::quadratic::LocalQuadratic;
-use crate::solver::{Chain, Hessian, Problem, RowWindows, SymmetricBand};
+use crate::solver::{Chain, Hessian, Problem, RowWindows, SymmetricBand, SymmetricSink};
 use nalgebra::DMatrix;
 use std::cell::RefCell;
+
+mod formulation;
+mod lifted;
+pub(crate) use formulation::Formulation;
+use lifted::LiftedProblem;
 
 /// What one scalar constraint of the problem stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -326,6 +331,15 @@ impl Markers {
             }
         }
         self.scratch.borrow_mut().resize(self.links.len() * 3, 0.0);
+    }
+
+    /// The positions of `frame`'s markers (the same seen knots) as the targets.
+    fn retarget(&mut self, frame: &Measurements, unit_mm: f64) {
+        let anchor = frame.base_position_mm();
+        for (target, &k) in self.targets.iter_mut().zip(&self.knots) {
+            let t = (frame.position_mm(k).expect("same markers") - anchor) / unit_mm;
+            *target = [t.x, t.y, if self.axes == 3 { t.z } else { 0.0 }];
+        }
     }
 
     /// Scalar residual rows in the chain.
@@ -746,21 +760,46 @@ impl ReconstructionProblem {
     /// active residuals' Gauss-Newton terms, with their curvature `w q hess q` when
     /// `curvature`; and the markers' chain.
     fn add_objective_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
+        self.add_local_objective_hessian(x, &mut hessian.band, curvature);
+        self.markers.add_hessian(x, hessian, curvature);
+    }
+
+    /// The objective's Hessian without the markers into `sink`: the prior and the active
+    /// residuals' Gauss-Newton terms, with their curvature `w q hess q` when `curvature`.
+    fn add_local_objective_hessian(
+        &self,
+        x: &[f64],
+        sink: &mut impl SymmetricSink,
+        curvature: bool,
+    ) {
         for q in &self.energy {
-            q.add_hessian(self.energy_weight, &mut hessian.band);
+            q.add_hessian(self.energy_weight, sink);
         }
         for e in &self.elastic {
-            e.add_hessian(x, self.elastic_weight, &mut hessian.band);
+            e.add_hessian(x, self.elastic_weight, sink);
         }
         for r in self.residuals.iter().filter(|r| r.active) {
-            r.form
-                .add_gradient_outer_product(x, r.weight, &mut hessian.band);
+            r.form.add_gradient_outer_product(x, r.weight, sink);
             if curvature {
-                r.form
-                    .add_hessian(r.weight * r.form.value(x), &mut hessian.band);
+                r.form.add_hessian(r.weight * r.form.value(x), sink);
             }
         }
-        self.markers.add_hessian(x, hessian, curvature);
+    }
+
+    /// The Hessian of the Lagrangian without the markers' terms into `sink` (for a problem
+    /// whose markers are lifted out: [`LiftedProblem`]).
+    fn add_local_lagrangian_hessian(
+        &self,
+        x: &[f64],
+        multipliers: &[f64],
+        sink: &mut impl SymmetricSink,
+    ) {
+        self.add_local_objective_hessian(x, sink, true);
+        for (q, &lambda) in self.constraints.iter().zip(multipliers) {
+            if lambda != 0.0 {
+                q.add_hessian(lambda, sink);
+            }
+        }
     }
 
     /// Puts the measured values of `frame` in place of the current ones, without allocating:
@@ -768,12 +807,7 @@ impl ReconstructionProblem {
     /// markers and tangents as the measurements the problem was built from (the caller
     /// checks), and for the planar mode no z components.
     pub fn retarget(&mut self, frame: &Measurements, unit_mm: f64) {
-        let anchor = frame.base_position_mm();
-        let markers = &mut self.markers;
-        for (target, &k) in markers.targets.iter_mut().zip(&markers.knots) {
-            let t = (frame.position_mm(k).expect("same markers") - anchor) / unit_mm;
-            *target = [t.x, t.y, if markers.axes == 3 { t.z } else { 0.0 }];
-        }
+        self.markers.retarget(frame, unit_mm);
         let mut previous = None;
         for r in &mut self.residuals {
             let Some(Sensor::Imu { knot }) = r.sensor else {
@@ -906,12 +940,8 @@ impl Problem for ReconstructionProblem {
 
     fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
         hessian.clear();
-        self.add_objective_hessian(x, hessian, true);
-        for (q, &lambda) in self.constraints.iter().zip(multipliers) {
-            if lambda != 0.0 {
-                q.add_hessian(lambda, &mut hessian.band);
-            }
-        }
+        self.add_local_lagrangian_hessian(x, multipliers, &mut hessian.band);
+        self.markers.add_hessian(x, hessian, true);
     }
 
     fn num_gauge_rows(&self) -> usize {

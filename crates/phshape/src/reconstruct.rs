@@ -6,10 +6,8 @@ use crate::init::{self, initial_guess};
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
 use crate::outliers::{check_sensors, OutlierPolicy, SensorCheck};
-use crate::problem::{NoiseModel, ReconstructionProblem, Selection, Sensor};
-use crate::solver::{
-    self, IterationRecord, Problem, SolverOptions, SolverReport, SolverWorkspace, Termination,
-};
+use crate::problem::{Formulation, NoiseModel, ReconstructionProblem, Selection, Sensor};
+use crate::solver::{IterationRecord, Problem, SolverOptions, SolverReport, Termination};
 use crate::spline::PhSpline;
 use crate::uncertainty::Posterior;
 use std::time::{Duration, Instant};
@@ -287,14 +285,14 @@ fn build_problem(
 }
 
 fn solve_stage(problem: ReconstructionProblem, start: &[f64], options: &SolverOptions) -> Stage {
-    let mut workspace = SolverWorkspace::new(&problem);
-    let report = solver::solve(&problem, start, options, &mut workspace);
+    let mut formulation = Formulation::new(problem);
+    let report = formulation.solve(start, options);
     Stage {
         report,
-        history: workspace.history().to_vec(),
-        x: workspace.solution().to_vec(),
-        multipliers: workspace.multipliers().to_vec(),
-        problem,
+        history: formulation.history().to_vec(),
+        x: formulation.solution().to_vec(),
+        multipliers: formulation.multipliers().to_vec(),
+        problem: formulation.into_problem(),
     }
 }
 

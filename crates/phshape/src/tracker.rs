@@ -17,9 +17,9 @@
 //! planar frame says nothing about the next ones.
 
 use crate::layout::{Layout, Mode};
-use crate::problem::{ReconstructionProblem, Selection};
+use crate::problem::{Formulation, ReconstructionProblem, Selection};
 use crate::reconstruct::{warm_start, Estimator, ModeChoice, ReconstructOptions, Status};
-use crate::solver::{self, SolverOptions, SolverReport, SolverWorkspace, Termination};
+use crate::solver::{SolverOptions, SolverReport, Termination};
 use crate::{reconstruct, Error, Measurements, PhSpline};
 use nalgebra::Vector3;
 
@@ -28,8 +28,8 @@ const PLANAR_RELATIVE_TOLERANCE: f64 = 1e-9;
 
 /// A noise-aware reconstruction kept across frames of one sensor layout.
 pub struct Tracker {
-    problem: ReconstructionProblem,
-    workspace: SolverWorkspace,
+    /// The problem (markers lifted when there are several) and the solver's workspace.
+    problem: Formulation,
     options: SolverOptions,
     x: Vec<f64>,
     layout: Layout,
@@ -73,13 +73,13 @@ impl Tracker {
             positions: markers.iter().any(|&k| k > 0),
             tangents: !tangents.is_empty(),
         };
-        let problem = ReconstructionProblem::map(layout, first, unit_mm, selection, &noise);
-        let workspace = SolverWorkspace::new(&problem);
+        let problem = Formulation::new(ReconstructionProblem::map(
+            layout, first, unit_mm, selection, &noise,
+        ));
         let x = warm_start(layout, &start.spline, unit_mm)
             .expect("the start is a finite solution of this layout");
         let mut tracker = Self {
             problem,
-            workspace,
             options: options.solver.clone(),
             x,
             layout,
@@ -138,8 +138,8 @@ impl Tracker {
         }
         self.problem.retarget(frame, self.unit_mm);
         self.base_mm = frame.base_position_mm();
-        self.report = solver::solve(&self.problem, &self.x, &self.options, &mut self.workspace);
-        let solution = self.workspace.solution();
+        self.report = self.problem.solve(&self.x, &self.options);
+        let solution = self.problem.solution();
         if solution.iter().all(|v| v.is_finite()) {
             self.x.copy_from_slice(solution);
         }
@@ -175,8 +175,12 @@ impl Tracker {
             self.layout.num_segments + 1,
             "one entry per knot"
         );
-        self.problem
-            .knot_positions_mm(&self.x, self.unit_mm, self.base_mm, out);
+        self.problem.coefficient_problem().knot_positions_mm(
+            &self.x,
+            self.unit_mm,
+            self.base_mm,
+            out,
+        );
     }
 
     /// The current backbone as a spline (allocates: for output, not for the control loop).
@@ -193,12 +197,17 @@ mod tests {
 
     #[test]
     fn tracking_matches_a_fresh_reconstruction_of_each_frame() {
-        for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+        // N = 6 with markers: the lifted form.
+        let cases = [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23]
+            .map(|s| (3, s))
+            .into_iter()
+            .chain([(6, Sensors::Vision), (6, Sensors::Fusion)]);
+        for (n, sensors) in cases {
             let options = crate::benchmark::estimate_only();
-            let mut tracker = Tracker::new(&rod(3, sensors, 0.98).unwrap(), &options).unwrap();
-            let mut knots = vec![Vector3::zeros(); 4];
+            let mut tracker = Tracker::new(&rod(n, sensors, 0.98).unwrap(), &options).unwrap();
+            let mut knots = vec![Vector3::zeros(); n + 1];
             for bend in [0.99, 1.0, 1.01] {
-                let frame = rod(3, sensors, bend).unwrap();
+                let frame = rod(n, sensors, bend).unwrap();
                 let report = tracker.update(&frame).unwrap();
                 assert_eq!(report.termination, Termination::Converged, "{sensors:?}");
                 tracker.knot_positions_mm(&mut knots);

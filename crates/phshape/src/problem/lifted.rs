@@ -1,0 +1,516 @@
+//! The noise-aware problem with the seen knots' positions as unknowns (nonlinear lifting).
+//!
+//! In [`ReconstructionProblem`] a marker residual `r_j = sum_{l <= j} g_l(x) - t_j` is a
+//! quadratic form of the coefficients (`g_l` the displacement between consecutive seen
+//! knots), so the objective is quartic and its minimum lies at the bottom of a narrow curved
+//! valley: `r = 0` is a curved manifold and the walls rise with `1 / sigma^2`. A
+//! trust-region step along the valley leaves it to second order, the quadratic model cannot
+//! see that, and the radius stays small: vision-only solves took 53 iterations at N = 100
+//! from a warm start. Lifted, the unknowns are `y = (x, p)`, `p_l` the position of the
+//! `l`-th seen knot (relative to the anchor, `p_0 = 0`):
+//!
+//! `min E(x) + sum_l w |p_l - t_l|^2 / 2   s.t.   lengths(x) = l,   g_l(x) - (p_l - p_{l-1}) = 0`
+//!
+//! The objective is quadratic in `p`, and the curvature of the valley sits in local equality
+//! constraints, which the SQP follows with its merit function (violations weighed by the
+//! multipliers, not by `1 / sigma^2`) and its second-order correction: 4-5 iterations at
+//! every N (`docs/performance.md`). The minimizers are the same: at a feasible `y` both
+//! objectives agree, the length multipliers too, and the links' multipliers are the
+//! weighted suffix sums of the marker residuals.
+//!
+//! The `p_l` sit in `y` right after the coefficient block of their knot, so every window
+//! stays short and the Newton-KKT system banded. Nothing here allocates after [`LiftedProblem::new`].
+
+use super::{Markers, ReconstructionProblem};
+use crate::measurements::Measurements;
+use crate::solver::{Chain, Hessian, Problem, RowWindows, SymmetricBand, SymmetricSink};
+use std::cell::RefCell;
+
+/// The buffers of the coefficient-space problem.
+struct Scratch {
+    x: Vec<f64>,
+    gradient: Vec<f64>,
+    jacobian: RowWindows,
+    gauge: RowWindows,
+    orbit: Vec<f64>,
+    /// One link's gradient on its window.
+    link_row: Vec<f64>,
+}
+
+/// Symmetric updates in coefficient indices, written into the band of `y`.
+struct Mapped<'a> {
+    band: &'a mut SymmetricBand,
+    to_y: &'a [usize],
+}
+
+impl SymmetricSink for Mapped<'_> {
+    fn add_entry(&mut self, i: usize, j: usize, value: f64) {
+        self.band.add_entry(self.to_y[i], self.to_y[j], value);
+    }
+}
+
+/// A noise-aware [`ReconstructionProblem`] with its active markers lifted into unknowns.
+pub(crate) struct LiftedProblem {
+    /// The problem without markers (lengths, prior, IMUs).
+    inner: ReconstructionProblem,
+    /// The lifted markers: one position per link.
+    markers: Markers,
+    /// Index in `y` of each coefficient unknown.
+    to_y: Vec<usize>,
+    /// Index in `y` of each link's first position coordinate.
+    positions: Vec<usize>,
+    n: usize,
+    scratch: RefCell<Scratch>,
+}
+
+impl LiftedProblem {
+    /// Lifts the active markers of `problem` ([`Self::into_inner`] gives it back).
+    pub fn new(mut problem: ReconstructionProblem) -> Self {
+        let layout = problem.layout;
+        let markers = std::mem::replace(&mut problem.markers, Markers::empty(layout));
+        let block = layout.mode.block_size();
+        let nx = layout.num_variables();
+        let mut to_y = Vec::with_capacity(nx);
+        let mut positions = Vec::with_capacity(markers.links.len());
+        let mut links = markers
+            .links
+            .iter()
+            .map(|(j, _)| markers.knots[*j])
+            .peekable();
+        let mut y = 0;
+        // Block k of x, then the positions of the links that end at knot k.
+        for k in 0..layout.num_coefficients() {
+            to_y.extend(y..y + block);
+            y += block;
+            while links.next_if(|&knot| knot == k).is_some() {
+                positions.push(y);
+                y += markers.axes;
+            }
+        }
+        let scratch = RefCell::new(Scratch {
+            x: vec![0.0; nx],
+            gradient: vec![0.0; nx],
+            jacobian: problem.jacobian_pattern(),
+            gauge: problem.gauge_pattern(),
+            orbit: vec![0.0; nx],
+            link_row: vec![0.0; markers.max_window()],
+        });
+        Self {
+            inner: problem,
+            markers,
+            to_y,
+            positions,
+            n: y,
+            scratch,
+        }
+    }
+
+    /// The problem in coefficient space, markers back in its objective.
+    pub fn into_inner(self) -> ReconstructionProblem {
+        let mut problem = self.inner;
+        problem.markers = self.markers;
+        problem
+    }
+
+    /// The coefficient unknowns of `y` into `x`.
+    pub fn coefficients(&self, y: &[f64], x: &mut [f64]) {
+        for (xi, &i) in x.iter_mut().zip(&self.to_y) {
+            *xi = y[i];
+        }
+    }
+
+    /// The lifted point of the coefficients `x` into `y`: the positions those of the curve
+    /// (so that `y` is as feasible as `x`).
+    pub fn lift(&self, x: &[f64], y: &mut [f64]) {
+        for (&xi, &i) in x.iter().zip(&self.to_y) {
+            y[i] = xi;
+        }
+        let mut p = [0.0; 3];
+        for ((_, forms), &at) in self.markers.links.iter().zip(&self.positions) {
+            for (a, form) in forms.iter().take(self.markers.axes).enumerate() {
+                p[a] += form.value(x);
+                y[at + a] = p[a];
+            }
+        }
+    }
+
+    /// The measured values of `frame` in place of the current ones (see
+    /// [`ReconstructionProblem::retarget`]).
+    pub fn retarget(&mut self, frame: &Measurements, unit_mm: f64) {
+        self.inner.retarget(frame, unit_mm);
+        self.markers.retarget(frame, unit_mm);
+    }
+
+    /// The problem without the markers (for what does not depend on them).
+    pub fn inner(&self) -> &ReconstructionProblem {
+        &self.inner
+    }
+
+    /// The `y` window of the coefficient window `(start, len)`.
+    fn window(&self, start: usize, len: usize) -> (usize, usize) {
+        let first = self.to_y[start];
+        (first, self.to_y[start + len - 1] + 1 - first)
+    }
+
+    /// Link `l`'s marker residual, coordinate `a`, at `y`.
+    fn residual<'a>(&'a self, y: &'a [f64], l: usize) -> impl Iterator<Item = f64> + 'a {
+        let at = self.positions[l];
+        let target = self.markers.targets[self.markers.links[l].0];
+        (0..self.markers.axes).map(move |a| y[at + a] - target[a])
+    }
+
+    fn num_links(&self) -> usize {
+        self.positions.len()
+    }
+}
+
+impl Problem for LiftedProblem {
+    fn num_variables(&self) -> usize {
+        self.n
+    }
+
+    /// The inner constraints (lengths), then the links, `axes` rows each.
+    fn num_constraints(&self) -> usize {
+        self.inner.num_constraints() + self.markers.num_rows()
+    }
+
+    fn objective(&self, y: &[f64]) -> f64 {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        let squares: f64 = (0..self.num_links())
+            .flat_map(|l| self.residual(y, l))
+            .map(|r| r * r)
+            .sum();
+        self.inner.objective(&s.x) + 0.5 * self.markers.weight * squares
+    }
+
+    fn objective_gradient(&self, y: &[f64], gradient: &mut [f64]) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.inner.objective_gradient(&s.x, &mut s.gradient);
+        for (&g, &i) in s.gradient.iter().zip(&self.to_y) {
+            gradient[i] = g;
+        }
+        for l in 0..self.num_links() {
+            let at = self.positions[l];
+            for (a, r) in self.residual(y, l).enumerate() {
+                gradient[at + a] = self.markers.weight * r;
+            }
+        }
+    }
+
+    fn constraints(&self, y: &[f64], values: &mut [f64]) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        let (inner, links) = values.split_at_mut(self.inner.num_constraints());
+        self.inner.constraints(&s.x, inner);
+        let axes = self.markers.axes;
+        for (l, (_, forms)) in self.markers.links.iter().enumerate() {
+            for (a, form) in forms.iter().take(axes).enumerate() {
+                let previous = if l == 0 {
+                    0.0
+                } else {
+                    y[self.positions[l - 1] + a]
+                };
+                links[axes * l + a] = form.value(&s.x) - (y[self.positions[l] + a] - previous);
+            }
+        }
+    }
+
+    fn jacobian_pattern(&self) -> RowWindows {
+        let inner = self.inner.jacobian_pattern();
+        let inner_rows = (0..inner.nrows()).map(|r| {
+            let (start, w) = inner.window(r);
+            self.window(start, w.len())
+        });
+        // A link's window runs from its first knot's block (after which the previous
+        // position sits) past its last knot's block (after which its own position sits).
+        let link_rows = self.markers.links.iter().flat_map(|(_, forms)| {
+            forms
+                .iter()
+                .take(self.markers.axes)
+                .map(|f| self.window(f.offset(), f.len()))
+        });
+        RowWindows::new(self.n, inner_rows.chain(link_rows).collect::<Vec<_>>())
+    }
+
+    fn constraint_jacobian(&self, y: &[f64], jacobian: &mut RowWindows) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.inner.constraint_jacobian(&s.x, &mut s.jacobian);
+        let m0 = self.inner.num_constraints();
+        for r in 0..m0 {
+            let (start, w) = s.jacobian.window(r);
+            let (y_start, out) = jacobian.window_mut(r);
+            out.fill(0.0);
+            for (i, &v) in w.iter().enumerate() {
+                out[self.to_y[start + i] - y_start] = v;
+            }
+        }
+        let axes = self.markers.axes;
+        for (l, (_, forms)) in self.markers.links.iter().enumerate() {
+            for (a, form) in forms.iter().take(axes).enumerate() {
+                let row = &mut s.link_row[..form.len()];
+                row.fill(0.0);
+                form.add_gradient_to_window(&s.x, 1.0, form.offset(), row);
+                let (y_start, out) = jacobian.window_mut(m0 + axes * l + a);
+                out.fill(0.0);
+                for (i, &v) in row.iter().enumerate() {
+                    out[self.to_y[form.offset() + i] - y_start] = v;
+                }
+                out[self.positions[l] + a - y_start] = -1.0;
+                if l > 0 {
+                    out[self.positions[l - 1] + a - y_start] = 1.0;
+                }
+            }
+        }
+    }
+
+    fn hessian_bandwidth(&self) -> usize {
+        // Every coefficient term spans at most `bx + 1` coefficient unknowns; the positions
+        // only touch themselves.
+        let bx = self
+            .inner
+            .hessian_bandwidth()
+            .max(self.markers.max_window().saturating_sub(1));
+        let last = self.to_y.len() - 1;
+        (0..=last)
+            .map(|i| self.to_y[(i + bx).min(last)] - self.to_y[i])
+            .max()
+            .unwrap_or(0)
+    }
+
+    fn hessian_pattern(&self) -> Hessian {
+        Hessian {
+            band: SymmetricBand::zeros(self.n, self.hessian_bandwidth()),
+            chain: Chain::empty(self.n),
+        }
+    }
+
+    fn lagrangian_hessian(&self, y: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        hessian.clear();
+        let (inner, links) = multipliers.split_at(self.inner.num_constraints());
+        let mut sink = Mapped {
+            band: &mut hessian.band,
+            to_y: &self.to_y,
+        };
+        self.inner
+            .add_local_lagrangian_hessian(&s.x, inner, &mut sink);
+        let axes = self.markers.axes;
+        for (l, (_, forms)) in self.markers.links.iter().enumerate() {
+            for (a, form) in forms.iter().take(axes).enumerate() {
+                if links[axes * l + a] != 0.0 {
+                    form.add_hessian(links[axes * l + a], &mut sink);
+                }
+            }
+        }
+        for &at in &self.positions {
+            for a in at..at + axes {
+                hessian.band.add_lower(a, a, self.markers.weight);
+            }
+        }
+    }
+
+    fn num_gauge_rows(&self) -> usize {
+        self.inner.num_gauge_rows()
+    }
+
+    fn gauge_pattern(&self) -> RowWindows {
+        let inner = self.inner.gauge_pattern();
+        let rows = (0..inner.nrows()).map(|r| {
+            let (start, w) = inner.window(r);
+            self.window(start, w.len())
+        });
+        RowWindows::new(self.n, rows.collect::<Vec<_>>())
+    }
+
+    fn gauge_rows(&self, y: &[f64], rows: &mut RowWindows) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.inner.gauge_rows(&s.x, &mut s.gauge);
+        for r in 0..s.gauge.nrows() {
+            let (start, w) = s.gauge.window(r);
+            rows.set_start(r, self.to_y[start]);
+            let (y_start, out) = rows.window_mut(r);
+            out.fill(0.0);
+            for (i, &v) in w.iter().enumerate() {
+                out[self.to_y[start + i] - y_start] = v;
+            }
+        }
+    }
+
+    /// The gauge moves only the coefficients: positions and links are invariant under it.
+    fn has_gauge_orbit(&self) -> bool {
+        self.inner.has_gauge_orbit()
+    }
+
+    fn gauge_orbit(&self, y: &[f64], orbit: &mut [f64]) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.inner.gauge_orbit(&s.x, &mut s.orbit);
+        orbit.fill(0.0);
+        for (&o, &i) in s.orbit.iter().zip(&self.to_y) {
+            orbit[i] = o;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::benchmark::{estimate_only, rod, Sensors};
+    use crate::layout::{Layout, Mode};
+    use crate::problem::Selection;
+    use crate::reconstruct::warm_start;
+    use crate::solver::{check_derivatives, solve, SolverOptions, SolverWorkspace, Termination};
+    use crate::study::noise::{perturbed, SensorNoise};
+    use crate::NoiseModel;
+    use rand::SeedableRng;
+
+    fn problem(m: &Measurements, noise: &NoiseModel) -> ReconstructionProblem {
+        let n = m.num_segments();
+        let layout = Layout {
+            mode: Mode::Spatial,
+            num_segments: n,
+        };
+        let selection = Selection {
+            positions: true,
+            tangents: m.tangent_knots().next().is_some(),
+        };
+        let unit = m.total_length_mm() / n as f64;
+        ReconstructionProblem::map(layout, m, unit, selection, noise)
+    }
+
+    #[test]
+    fn lifted_derivatives_match_finite_differences() {
+        // Knot 2 unseen: one link spans two segments.
+        let m = rod(4, Sensors::Fusion, 1.0)
+            .unwrap()
+            .without_position(2)
+            .unwrap();
+        let noise = NoiseModel {
+            sigma_position_mm: 20.0,
+            ..NoiseModel::default()
+        };
+        let lifted = LiftedProblem::new(problem(&m, &noise));
+        assert_eq!(lifted.num_links(), 3);
+        let y: Vec<f64> = (0..lifted.num_variables())
+            .map(|i| (i as f64 * 0.7).sin())
+            .collect();
+        let lambda: Vec<f64> = (0..lifted.num_constraints())
+            .map(|i| (i as f64 * 0.3).cos())
+            .collect();
+        let check = check_derivatives(&lifted, &y, &lambda, 1e-5, 1.0);
+        assert!(check.max_error() < 1e-7, "{check:?}");
+    }
+
+    /// The lifted problem has the coefficient problem's minimizer and length multipliers,
+    /// and reaches it in fewer iterations, on noisy markers with an occluded one.
+    #[test]
+    fn lifting_keeps_the_minimizer_and_cuts_the_iterations() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let noise = SensorNoise::gaussian(1.0, 2.5);
+        for (n, sensors, occluded) in [
+            (6, Sensors::Vision, None),
+            (12, Sensors::Fusion, Some(5)),
+            (40, Sensors::Vision, Some(17)),
+        ] {
+            let mut truth = rod(n, sensors, 1.0).unwrap();
+            if let Some(k) = occluded {
+                truth = truth.without_position(k).unwrap();
+            }
+            let m = perturbed(&truth, &noise, &mut rng);
+            let previous = crate::reconstruct(&rod(n, sensors, 0.99).unwrap(), &estimate_only())
+                .unwrap()
+                .spline;
+            let coefficients = problem(&m, &NoiseModel::default());
+            let unit = m.total_length_mm() / n as f64;
+            let start = warm_start(coefficients.layout(), &previous, unit).unwrap();
+            let options = SolverOptions::default();
+            let mut workspace = SolverWorkspace::new(&coefficients);
+            let plain = solve(&coefficients, &start, &options, &mut workspace);
+            assert_eq!(plain.termination, Termination::Converged, "N = {n}");
+            let lifted = LiftedProblem::new(coefficients.clone());
+            let mut y = vec![0.0; lifted.num_variables()];
+            lifted.lift(&start, &mut y);
+            let mut lifted_workspace = SolverWorkspace::new(&lifted);
+            let report = solve(&lifted, &y, &options, &mut lifted_workspace);
+            assert_eq!(report.termination, Termination::Converged, "N = {n}");
+            // Noisy markers make the links' multipliers (the chain's tension) large, and the
+            // model of the constraint curvature fails sooner than on exact data: fewer
+            // iterations (5, 9, 26 here), not a constant number.
+            assert!(
+                report.iterations <= plain.iterations,
+                "N = {n}: {} lifted iterations, {} in coefficients",
+                report.iterations,
+                plain.iterations
+            );
+            let mut x = vec![0.0; start.len()];
+            lifted.coefficients(lifted_workspace.solution(), &mut x);
+            let (f_plain, f_lifted) = (
+                coefficients.objective(workspace.solution()),
+                coefficients.objective(&x),
+            );
+            assert!(
+                (f_plain - f_lifted).abs() <= 1e-8 * f_plain,
+                "N = {n}: {f_plain} vs {f_lifted}"
+            );
+            let mut knots = vec![nalgebra::Vector3::zeros(); n + 1];
+            let mut plain_knots = knots.clone();
+            let base = m.base_position_mm();
+            coefficients.knot_positions_mm(&x, unit, base, &mut knots);
+            coefficients.knot_positions_mm(workspace.solution(), unit, base, &mut plain_knots);
+            for (k, (a, b)) in knots.iter().zip(&plain_knots).enumerate() {
+                assert!(
+                    (a - b).norm() < 1e-6,
+                    "N = {n}, knot {k}: {} mm",
+                    (a - b).norm()
+                );
+            }
+            // The length multipliers enter the posterior: they must be the same.
+            let lengths = coefficients.num_constraints();
+            let scale = workspace
+                .multipliers()
+                .iter()
+                .fold(1.0, |s: f64, v| s.max(v.abs()));
+            for (a, b) in lifted_workspace.multipliers()[..lengths]
+                .iter()
+                .zip(workspace.multipliers())
+            {
+                assert!(
+                    (a - b).abs() < 1e-6 * scale,
+                    "N = {n}: multiplier {a} vs {b}"
+                );
+            }
+        }
+    }
+
+    /// On exact markers the multipliers vanish at the solution, the model of the links is
+    /// exact to second order there, and a warm start takes a few iterations whatever N (the
+    /// coefficient form: 35 at N = 50).
+    #[test]
+    fn exact_markers_take_a_few_iterations_at_any_length() {
+        for (n, sensors) in [(12, Sensors::Vision), (50, Sensors::Fusion)] {
+            let previous = crate::reconstruct(&rod(n, sensors, 0.99).unwrap(), &estimate_only())
+                .unwrap()
+                .spline;
+            let m = rod(n, sensors, 1.0).unwrap();
+            let coefficients = problem(&m, &NoiseModel::default());
+            let unit = m.total_length_mm() / n as f64;
+            let start = warm_start(coefficients.layout(), &previous, unit).unwrap();
+            let lifted = LiftedProblem::new(coefficients);
+            let mut y = vec![0.0; lifted.num_variables()];
+            lifted.lift(&start, &mut y);
+            let mut workspace = SolverWorkspace::new(&lifted);
+            let report = solve(&lifted, &y, &SolverOptions::default(), &mut workspace);
+            assert_eq!(report.termination, Termination::Converged, "N = {n}");
+            assert!(
+                report.iterations <= 6,
+                "N = {n}: {} iterations",
+                report.iterations
+            );
+        }
+    }
+}
