@@ -935,6 +935,7 @@ impl Problem for ReconstructionProblem {
         Hessian {
             band: SymmetricBand::zeros(n, self.hessian_bandwidth()),
             chain: self.markers.chain_pattern(n),
+            diagonal: Vec::new(),
         }
     }
 

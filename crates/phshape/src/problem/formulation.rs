@@ -1,11 +1,14 @@
 //! How a [`ReconstructionProblem`] is handed to the solver: as it is, or with its markers
 //! lifted into unknowns ([`LiftedProblem`]), with the solver's workspace kept for reuse.
 //!
-//! Lifting pays from a few markers on: it holds marker problems at 4-5 iterations for every
-//! N, where the coefficient form needed 10 at N = 12 and 53 at N = 100, at about twice the
-//! cost per iteration of the coefficient form's lifted chain. With three or fewer markers
-//! the coefficient form (its chain added densely to a small KKT system) is cheaper per solve
-//! (`docs/performance.md`).
+//! Lifting pays from four markers on. On exact markers it holds warm starts at 4-5
+//! iterations for every N, where the coefficient form needed 10 at N = 12 and 53 at N = 100;
+//! on noisy markers (1 mm, frame to frame) it needs about half the coefficient form's
+//! iterations (N = 4: 5 against 10, N = 25: 27 against 42). An iteration costs more: the
+//! positions are eliminated from the Newton-KKT system ([`crate::solver::Hessian::diagonal`]),
+//! which leaves a band a little wider than the coefficient form's lifted chain, and with
+//! three markers or fewer the coefficient form adds its chain densely to a KKT system of
+//! order `n + m` (24 at N = 3), which no lifted form matches (`docs/performance.md`).
 
 use super::{LiftedProblem, ReconstructionProblem};
 use crate::solver::{self, IterationRecord, Problem, SolverOptions, SolverReport, SolverWorkspace};

@@ -284,6 +284,12 @@ impl Problem for LiftedProblem {
         Hessian {
             band: SymmetricBand::zeros(self.n, self.hessian_bandwidth()),
             chain: Chain::empty(self.n),
+            // The positions: `w` on the diagonal, nothing else.
+            diagonal: self
+                .positions
+                .iter()
+                .flat_map(|&at| at..at + self.markers.axes)
+                .collect(),
         }
     }
 

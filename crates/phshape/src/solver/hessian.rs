@@ -139,6 +139,9 @@ pub struct Hessian {
     pub band: SymmetricBand,
     /// The marker chain (empty without markers).
     pub chain: Chain,
+    /// Unknowns whose rows of `W` are zero off the diagonal, with a positive diagonal,
+    /// sorted (lifted marker positions): the Newton-KKT factorization eliminates them.
+    pub diagonal: Vec<usize>,
 }
 
 impl Hessian {

@@ -325,7 +325,22 @@ pub(super) struct LiftedKkt {
     z: [Vec<f64>; 2],
     capacitance_inverse: [[f64; 2]; 2],
     full: Vec<f64>,
+    /// Whether each unknown is eliminated ([`Hessian::diagonal`]), the nearest kept unknown
+    /// at or below and at or above each index, and the pivots `W_pp` of the eliminated ones.
+    eliminated: Vec<bool>,
+    kept_below: Vec<usize>,
+    kept_above: Vec<usize>,
+    pivots: Vec<f64>,
+    /// `(p, row, A_row,p)` for every entry of a row on an eliminated unknown `p` (full-system
+    /// row index), sorted by `p`.
+    couplings: Vec<(usize, usize, f64)>,
+    /// Per eliminated unknown, the first and last position of the rows touching it.
+    touch: Vec<(usize, usize)>,
+    any_eliminated: bool,
 }
+
+/// Position of an eliminated unknown: none.
+const ELIMINATED: usize = usize::MAX;
 
 impl LiftedKkt {
     fn reorder(&mut self, w: &Hessian, a: &RowWindows) {
@@ -341,18 +356,49 @@ impl LiftedKkt {
         self.signature.clear();
         self.signature.extend((0..r).map(|i| a.window(i).0));
         self.signature.extend([n, c]);
+        // Diagonal unknowns are eliminated (only without a chain: the lifted markers replace
+        // it), their rows' couplings through them entering as a row-row block.
+        self.eliminated.clear();
+        self.eliminated.resize(n, false);
+        if c == 0 {
+            for &j in &w.diagonal {
+                self.eliminated[j] = true;
+            }
+        }
+        self.any_eliminated = self.eliminated.contains(&true);
+        self.kept_below.clear();
+        self.kept_above.clear();
+        self.kept_above.resize(n, ELIMINATED);
+        let mut below = ELIMINATED;
+        for j in 0..n {
+            if !self.eliminated[j] {
+                below = j;
+            }
+            self.kept_below.push(below);
+        }
+        let mut above = ELIMINATED;
+        for j in (0..n).rev() {
+            if !self.eliminated[j] {
+                above = j;
+            }
+            self.kept_above[j] = above;
+        }
         // Keys are doubled column positions: an unknown sits at the middle of its window.
         let middle = |(start, w): (usize, &[f64])| 2 * start + w.len().max(1) - 1;
         self.placement.clear();
-        self.placement
-            .extend((0..n).map(|j| (2 * j, Block::Primal, j)));
+        let eliminated = &self.eliminated;
+        self.placement.extend(
+            (0..n)
+                .filter(|&j| !eliminated[j])
+                .map(|j| (2 * j, Block::Primal, j)),
+        );
         self.placement
             .extend((0..r).map(|i| (middle(a.window(i)), Block::Row, i)));
         self.placement
             .extend((0..c).map(|k| (middle(chain.window(k)), Block::Chain, k)));
         self.placement.sort_unstable();
         self.position.clear();
-        self.position.resize(n + r + c, 0);
+        self.position.resize(n + r + c, ELIMINATED);
         for (p, &(_, block, i)) in self.placement.iter().enumerate() {
             let index = match block {
                 Block::Primal => i,
@@ -361,20 +407,24 @@ impl LiftedKkt {
             };
             self.position[index] = p;
         }
-        // The band: the Hessian's band, each row's window ends, and the chain's couplings
-        // to the same coordinate of the neighbouring group.
+        // The band: the Hessian's band, each row's window ends, the couplings of rows
+        // through an eliminated unknown, and the chain's couplings to the same coordinate of
+        // the neighbouring group.
         let pos = &self.position;
         let mut bandwidth = 0usize;
         let hb = w.band.bandwidth();
-        for j in 0..n.saturating_sub(hb) {
-            bandwidth = bandwidth.max(pos[j + hb] - pos[j]);
+        for j in (0..n).filter(|&j| !self.eliminated[j]) {
+            let i = self.kept_below[(j + hb).min(n - 1)];
+            bandwidth = bandwidth.max(pos[i] - pos[j]);
         }
-        if n > 0 && hb >= n {
-            bandwidth = bandwidth.max(pos[n - 1] - pos[0]);
-        }
+        let (kept_below, kept_above) = (&self.kept_below, &self.kept_above);
         let mut window_reach = |row: usize, (start, v): (usize, &[f64])| {
-            if !v.is_empty() {
-                for col in [start, start + v.len() - 1] {
+            if v.is_empty() {
+                return;
+            }
+            let (first, last) = (kept_above[start], kept_below[start + v.len() - 1]);
+            if first != ELIMINATED && last != ELIMINATED && first <= last {
+                for col in [first, last] {
                     bandwidth = bandwidth.max(pos[row].abs_diff(pos[col]));
                 }
             }
@@ -384,6 +434,25 @@ impl LiftedKkt {
         }
         for k in 0..c {
             window_reach(n + r + k, chain.window(k));
+        }
+        // Rows through an eliminated unknown: the first and last position of a row touching it.
+        self.touch.clear();
+        self.touch.resize(n, (ELIMINATED, 0));
+        let mut couplings = 0;
+        for i in 0..r {
+            let (start, v) = a.window(i);
+            for col in (start..start + v.len()).filter(|&col| self.eliminated[col]) {
+                let (lo, hi) = &mut self.touch[col];
+                *lo = (*lo).min(pos[n + i]);
+                *hi = (*hi).max(pos[n + i]);
+                couplings += 1;
+            }
+        }
+        // Room for every structural coupling, so that factorizations never allocate.
+        self.couplings.clear();
+        self.couplings.reserve(couplings);
+        for &(lo, hi) in self.touch.iter().filter(|t| t.0 != ELIMINATED) {
+            bandwidth = bandwidth.max(hi - lo);
         }
         let s = w.chain.group_size();
         for k in s..c {
@@ -404,7 +473,7 @@ impl LiftedKkt {
             self.running.resize(s * n, 0.0);
             n + r
         } else {
-            n + r + c
+            self.placement.len()
         };
         // With a whole-orbit gauge row, a system whose band already spans half its order is
         // stored densely: the dense row then goes in directly, cheaper than the two extra
@@ -419,11 +488,13 @@ impl LiftedKkt {
         self.bandwidth = bandwidth;
         self.chain_rows = if self.dense_chain { 0 } else { c };
         self.work.resize(size, 0.0);
-        self.full.resize(size, 0.0);
+        let full = self.position.len();
+        self.full.resize(full, 0.0);
         for z in &mut self.z {
-            z.resize(size, 0.0);
+            z.resize(full, 0.0);
         }
         self.delta.resize(n, 0.0);
+        self.pivots.resize(n, 0.0);
     }
 
     /// `G^T L^T D L G` added to the leading `n x n` block of the factorization, densely: for
@@ -469,13 +540,33 @@ impl LiftedKkt {
     }
 
     /// Solves the factored (local) system in the original order, in place.
+    ///
+    /// An eliminated unknown `p` (pivot `d_p`) is `t_p = (r_p - sum_i A_ip y_i) / d_p`; the
+    /// rows see `-sum_p A_ip r_p / d_p` on their right-hand side.
     fn solve_local(&mut self, full: &mut [f64]) {
-        for (j, v) in full.iter().enumerate() {
-            self.work[self.position[j]] = *v;
+        for (&p, v) in self.position.iter().zip(full.iter()) {
+            if p != ELIMINATED {
+                self.work[p] = *v;
+            }
+        }
+        for &(col, row, value) in &self.couplings {
+            self.work[self.position[row]] -= value * full[col] / self.pivots[col];
         }
         self.lu.solve_in_place(&mut self.work);
-        for (j, out) in full.iter_mut().enumerate() {
-            *out = self.work[self.position[j]];
+        for (&p, out) in self.position.iter().zip(full.iter_mut()) {
+            if p != ELIMINATED {
+                *out = self.work[p];
+            }
+        }
+        if self.any_eliminated {
+            for (j, out) in full.iter_mut().enumerate().take(self.eliminated.len()) {
+                if self.eliminated[j] {
+                    *out /= self.pivots[j];
+                }
+            }
+            for &(col, row, value) in &self.couplings {
+                full[col] -= value * full[row] / self.pivots[col];
+            }
         }
     }
 
@@ -502,14 +593,21 @@ impl LiftedKkt {
         // A system as wide as it is long is stored densely: the orbit row goes in directly,
         // without the two extra solves of the correction.
         let dense = self.bandwidth + 1 >= self.work.len();
-        let direct = orbit.is_some() && dense;
+        // (The orbit goes in directly only if it leaves the eliminated unknowns alone.)
+        let direct = orbit.is_some()
+            && dense
+            && self
+                .delta
+                .iter()
+                .zip(&self.eliminated)
+                .all(|(&d, &e)| !e || d == 0.0);
         if !self.factor_local(w, a, direct) {
             return false;
         }
         if orbit.is_none() || direct {
             return true;
         }
-        let size = self.work.len();
+        let size = self.position.len();
         let q = n + a.nrows() - 1;
         let mut z = std::mem::take(&mut self.z);
         for (k, zk) in z.iter_mut().enumerate() {
@@ -556,9 +654,17 @@ impl LiftedKkt {
         let pos = &self.position;
         let hb = w.band.bandwidth();
         for j in 0..n {
+            if self.eliminated[j] {
+                self.pivots[j] = w.band.get(j, j);
+                debug_assert!(
+                    (j + 1..(j + hb + 1).min(n)).all(|i| w.band.get(i, j) == 0.0),
+                    "a diagonal unknown with an off-diagonal Hessian entry"
+                );
+                continue;
+            }
             for i in j..(j + hb + 1).min(n) {
                 let v = w.band.get(i, j);
-                if v != 0.0 {
+                if v != 0.0 && !self.eliminated[i] {
                     self.lu.add(pos[i], pos[j], v);
                     if i != j {
                         self.lu.add(pos[j], pos[i], v);
@@ -566,11 +672,26 @@ impl LiftedKkt {
                 }
             }
         }
+        if self
+            .pivots
+            .iter()
+            .zip(&self.eliminated)
+            .any(|(&d, &e)| e && !(d > 0.0 && d.is_finite()))
+        {
+            self.ok = false;
+            return false;
+        }
+        self.couplings.clear();
         let mut put_rows = |first: usize, rows: &RowWindows| {
             for k in 0..rows.nrows() {
                 let (start, v) = rows.window(k);
                 for (d, &value) in v.iter().enumerate() {
-                    if value != 0.0 {
+                    if value == 0.0 {
+                        continue;
+                    }
+                    if self.eliminated[start + d] {
+                        self.couplings.push((start + d, first + k, value));
+                    } else {
                         self.lu.add(pos[first + k], pos[start + d], value);
                         self.lu.add(pos[start + d], pos[first + k], value);
                     }
@@ -597,6 +718,18 @@ impl LiftedKkt {
                 self.lu.add(pos[n + r + k], pos[n + r + k], -diagonal);
             }
         }
+        // Rows coupled through an eliminated unknown p: -A_ip A_jp / d_p.
+        self.couplings
+            .sort_unstable_by_key(|&(col, row, _)| (col, row));
+        for group in self.couplings.chunk_by(|x, y| x.0 == y.0) {
+            let d = self.pivots[group[0].0];
+            for &(_, i, vi) in group {
+                for &(_, j, vj) in group {
+                    self.lu
+                        .add(self.position[i], self.position[j], -vi * vj / d);
+                }
+            }
+        }
         if with_delta {
             let pos = &self.position;
             let q = pos[n + r - 1];
@@ -620,7 +753,7 @@ impl LiftedKkt {
         let n = rhs.len();
         let mut full = std::mem::take(&mut self.full);
         full.clear();
-        full.resize(self.work.len(), 0.0);
+        full.resize(self.position.len(), 0.0);
         full[..n].copy_from_slice(rhs);
         self.solve_local(&mut full);
         if self.woodbury {
@@ -678,7 +811,14 @@ mod tests {
                 *v = rng.gen_range(-1.0..1.0);
             }
         }
-        (Hessian { band, chain }, a)
+        (
+            Hessian {
+                band,
+                chain,
+                diagonal: Vec::new(),
+            },
+            a,
+        )
     }
 
     /// The primal part of the solution of `[[W, A^T], [A, 0]] [t; y] = [rhs; 0]`, densely.
@@ -719,6 +859,113 @@ mod tests {
                 lifted.bandwidth
             );
             assert_eq!(lifted.dense_chain, blocks < 6, "blocks {blocks}");
+        }
+    }
+
+    /// A system like a lifted reconstruction: blocks of 4 coupled unknowns, each but the
+    /// first two followed by 3 diagonal ones (positions), rows on three blocks each (the
+    /// links also on the positions they join, with `-1` and `+1`), and a local gauge row;
+    /// with the orbit of the gauge (zero on the positions).
+    fn system_with_positions(blocks: usize, seed: u64) -> (Hessian, RowWindows, Vec<f64>) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let mut block_start = Vec::new();
+        let mut positions = Vec::new();
+        let mut y = 0;
+        for k in 0..blocks {
+            block_start.push(y);
+            y += 4;
+            if k >= 1 && k + 1 < blocks {
+                positions.push(y);
+                y += 3;
+            }
+        }
+        let n = y;
+        let diagonal: Vec<usize> = positions.iter().flat_map(|&p| p..p + 3).collect();
+        let is_position = |i: usize| diagonal.contains(&i);
+        let width = block_start[2] + 4;
+        let mut band = SymmetricBand::zeros(n, width - 1);
+        for j in (0..n).filter(|&j| !is_position(j)) {
+            for i in (j..(j + width).min(n)).filter(|&i| !is_position(i)) {
+                let v = rng.gen_range(-1.0..1.0);
+                band.add_lower(i, j, if i == j { 10.0 + v } else { v });
+            }
+        }
+        for &p in &diagonal {
+            band.add_lower(p, p, rng.gen_range(5.0..50.0));
+        }
+        // Segment l spans blocks l..l+2; its three link rows join the positions after
+        // blocks l and l+1 (the first link starts at the anchor).
+        let mut windows = Vec::new();
+        let segments = blocks - 2;
+        for l in 0..segments {
+            let (start, end) = (block_start[l], block_start[l + 2] + 4);
+            windows.push((start, end - start));
+            windows.extend(std::iter::repeat_n((start, end - start), 3));
+        }
+        windows.push((block_start[1], 4));
+        let mut a = RowWindows::new(n, windows);
+        for l in 0..segments {
+            for row in 4 * l..4 * l + 4 {
+                let (start, values) = a.window_mut(row);
+                for (d, v) in values.iter_mut().enumerate() {
+                    if !is_position(start + d) {
+                        *v = rng.gen_range(-1.0..1.0);
+                    }
+                }
+                if row > 4 * l {
+                    let axis = row - 4 * l - 1;
+                    values[positions[l] + axis - start] = -1.0;
+                    if l > 0 {
+                        values[positions[l - 1] + axis - start] = 1.0;
+                    }
+                }
+            }
+        }
+        for v in a.window_mut(4 * segments).1 {
+            *v = rng.gen_range(-1.0..1.0);
+        }
+        let orbit = (0..n)
+            .map(|i| {
+                if is_position(i) {
+                    0.0
+                } else {
+                    rng.gen_range(-1.0..1.0)
+                }
+            })
+            .collect();
+        let hessian = Hessian {
+            band,
+            chain: Chain::empty(n),
+            diagonal,
+        };
+        (hessian, a, orbit)
+    }
+
+    #[test]
+    fn eliminating_the_diagonal_unknowns_gives_the_dense_newton_step() {
+        for (blocks, seed) in [(4, 1), (12, 2), (30, 3)] {
+            let (w, a, orbit) = system_with_positions(blocks, seed);
+            let n = w.dim();
+            let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+            // The orbit in place of the local gauge row, for the dense reference.
+            let (dense_rows, _) = with_dense_last_row(&a, 0);
+            let mut dense_a = dense_rows.to_dense();
+            dense_a.row_mut(a.nrows() - 1).copy_from_slice(&orbit);
+            for (orbit, rows) in [(None, a.to_dense()), (Some(orbit.as_slice()), dense_a)] {
+                let expected = dense_newton_step(&w.to_dense(), &rows, &rhs);
+                let mut kkt = LiftedKkt::default();
+                assert!(kkt.factor(&w, &a, orbit));
+                assert!(kkt.any_eliminated);
+                assert_eq!(kkt.work.len(), n - w.diagonal.len() + a.nrows());
+                let mut t = vec![0.0; n];
+                assert!(kkt.solve(&rhs, &mut t));
+                let error = (DVector::from_vec(t) - &expected).amax();
+                assert!(
+                    error < 1e-9 * expected.amax().max(1.0),
+                    "blocks {blocks}, orbit {}: {error}",
+                    orbit.is_some()
+                );
+            }
         }
     }
 

@@ -61,6 +61,7 @@ pub trait Problem {
         Hessian {
             band: SymmetricBand::zeros(n, self.hessian_bandwidth()),
             chain: Chain::empty(n),
+            diagonal: Vec::new(),
         }
     }
     /// Writes the Hessian of the Lagrangian `f + lambda^T c` at `x` into a Hessian of the
