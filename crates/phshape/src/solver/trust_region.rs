@@ -36,6 +36,9 @@ const STATIONARY_VIOLATION: f64 = 1e-3;
 /// How far above the optimality tolerance a feasible point may stop when the trust region
 /// collapses at the floor of floating point (ill-conditioned constraints).
 const FLOOR_FACTOR: f64 = 1e3;
+/// A predicted merit reduction below this times `max(1, |merit|)` is roundoff: nothing left
+/// to gain in floating point.
+const NEGLIGIBLE_DECREASE: f64 = 1e-14;
 /// Iterations without a 0.1 % drop of the violation, at a stationary point of the violation,
 /// before an infeasibility verdict.
 const STALL_ITERATIONS: usize = 12;
@@ -716,6 +719,16 @@ pub fn solve<P: Problem>(
         }
         let predicted = -quadratic + penalty * feasibility_gain;
         let merit = f + penalty * norm_c;
+        if !infeasible
+            && predicted <= NEGLIGIBLE_DECREASE * merit.abs().max(1.0)
+            && optimality
+                <= FLOOR_FACTOR * options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
+        {
+            // Feasible, stationary to what floating point resolves here, and the model
+            // promises nothing a double can hold: the radius would only shrink to the floor.
+            report.termination = Termination::Converged;
+            return report;
+        }
 
         for ((t, x), d) in ws.trial_x.iter_mut().zip(&ws.x).zip(&vec.d) {
             *t = x + d;
