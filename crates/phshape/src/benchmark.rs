@@ -224,6 +224,54 @@ pub fn time_tracking(
     })
 }
 
+/// Frames of [`time_noisy_tracking`]: the rod bending from 0.99 to 1.01 of its curvature
+/// and back.
+const NOISY_FRAMES: usize = 64;
+
+/// Times [`Tracker::update`] on noisy frames of the benchmark rod of `n` segments: the rod
+/// bends by 1 % and back over 64 frames, each with its own draw of `noise` (seeded), cycled
+/// until `budget` is spent (at least `min_repetitions` frames). With noise every frame moves
+/// the estimate by about the noise, not by the motion alone: this is what a camera and IMUs
+/// deliver. The iterations reported are the median over the timed frames.
+pub fn time_noisy_tracking(
+    n: usize,
+    sensors: Sensors,
+    options: &ReconstructOptions,
+    noise: &crate::study::noise::SensorNoise,
+    min_repetitions: usize,
+    budget: Duration,
+) -> Result<Timing, Error> {
+    use rand::SeedableRng;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed + n as u64);
+    let frames = (0..NOISY_FRAMES)
+        .map(|i| {
+            let phase = (i as f64 / NOISY_FRAMES as f64 * std::f64::consts::TAU).cos();
+            let bend = 1.0 - 0.01 * phase;
+            Ok(crate::study::noise::perturbed(
+                &rod(n, sensors, bend)?,
+                noise,
+                &mut rng,
+            ))
+        })
+        .collect::<Result<Vec<_>, Error>>()?;
+    let mut tracker = Tracker::new(&frames[0], options)?;
+    // One untimed pass: the tracker follows the sequence from its start.
+    for frame in &frames {
+        tracker.update(frame)?;
+    }
+    let mut iterations = Vec::new();
+    let mut next = 0;
+    let mut timing = repeat(min_repetitions, budget, 0, true, || {
+        next = (next + 1) % NOISY_FRAMES;
+        let report = tracker.update(&frames[next])?;
+        iterations.push(report.iterations);
+        Ok(report.termination == Termination::Converged)
+    })?;
+    iterations.sort_unstable();
+    timing.iterations = iterations[iterations.len() / 2];
+    Ok(timing)
+}
+
 /// The exponent `p` of `time ~ N^p`, by least squares on `(log N, log time)`.
 pub fn growth_exponent(points: &[(usize, Duration)]) -> Option<f64> {
     if points.len() < 2 {
@@ -284,6 +332,24 @@ mod tests {
             "{t:?}"
         );
         assert!(t.median <= t.p90);
+    }
+
+    #[test]
+    fn noisy_tracking_times_converged_frames() {
+        let noise = crate::study::noise::SensorNoise::gaussian(1.0, 2.5);
+        let t = time_noisy_tracking(
+            6,
+            Sensors::Vision,
+            &estimate_only(),
+            &noise,
+            NOISY_FRAMES,
+            Duration::ZERO,
+        )
+        .unwrap();
+        assert!(
+            t.converged && t.repetitions >= NOISY_FRAMES && t.iterations > 0,
+            "{t:?}"
+        );
     }
 
     #[test]

@@ -3,8 +3,10 @@
 //! number of segments (the cases of [`phshape::benchmark`], shared with `cargo bench`).
 
 use phshape::benchmark::{
-    estimate_only, growth_exponent, rod, time_case, time_tracking, Case, Sensors, Timing,
+    estimate_only, growth_exponent, rod, time_case, time_noisy_tracking, time_tracking, Case,
+    Sensors, Timing,
 };
+use phshape::study::noise::SensorNoise;
 use phshape::study::{robustness_study, RobustnessConfig};
 use phshape::ReconstructOptions;
 use std::fmt::Write;
@@ -124,6 +126,29 @@ pub fn run(settings: &BenchSettings, mut progress: impl FnMut(&str)) -> anyhow::
                 out,
                 "\nTime per frame ~ N^{p:.2}, per iteration ~ N^{q:.2} (least squares over N = {:?}).",
                 settings.segments
+            );
+        }
+    }
+    // The noise of the default noise model: what the estimate is tuned for.
+    let noise = SensorNoise::gaussian(1.0, 2.5);
+    let _ = writeln!(
+        out,
+        "\n## Tracked noisy frames (Gaussian 1 mm / 2.5 deg, a new draw every frame, the rod bending 1 % and back over 64 frames)\n\n| case | median us | p90 us | median iterations | frames timed |\n|---|---|---|---|---|"
+    );
+    for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion] {
+        let mut points = Vec::new();
+        for &n in &settings.segments {
+            let label = format!("{}, N = {n}", sensors.name());
+            progress(&format!("noisy tracking {label}"));
+            let t = time_noisy_tracking(n, sensors, &estimate, &noise, 3, settings.budget)?;
+            row(&mut out, &label, &t);
+            points.push((n, t.median));
+        }
+        if let Some(p) = growth_exponent(&points) {
+            let _ = writeln!(
+                out,
+                "| {}: time per frame ~ N^{p:.2} | | | | |",
+                sensors.name()
             );
         }
     }
