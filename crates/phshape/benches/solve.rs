@@ -4,10 +4,12 @@
 //! - N = 3 with vision only, IMU only, fusion and the paper's P23, cold and warm started, the
 //!   estimate alone and with the default sensor tests and posterior;
 //! - the growth with N for vision only and IMU only;
-//! - tracked frames (`Tracker::update`, warm, in place): divan's allocation count is zero.
+//! - tracked frames (`Tracker::update`, warm, in place): divan's allocation count is zero;
+//! - tracked noisy frames (1 mm, 2.5 degrees, a new draw every frame).
 
 use divan::Bencher;
-use phshape::benchmark::{estimate_only, rod, Case, Sensors};
+use phshape::benchmark::{estimate_only, noisy_frames, rod, Case, Sensors};
+use phshape::study::noise::SensorNoise;
 use phshape::{ReconstructOptions, Tracker};
 
 /// Counts allocations per solve too (divan prints them beside the times).
@@ -76,6 +78,27 @@ fn vision_tracked(bencher: Bencher, n: usize) {
 #[divan::bench(args = SEGMENTS, sample_count = 10)]
 fn imu_tracked(bencher: Bencher, n: usize) {
     bench_tracking(bencher, n, Sensors::Imu);
+}
+
+/// Noisy frames in sequence, each a warm solve from the last.
+fn bench_noisy_tracking(bencher: Bencher, n: usize, sensors: Sensors) {
+    let frames = noisy_frames(n, sensors, &SensorNoise::gaussian(1.0, 2.5)).expect("frames");
+    let mut tracker = Tracker::new(&frames[0], &estimate_only()).expect("tracker");
+    let mut next = 0;
+    bencher.bench_local(|| {
+        next = (next + 1) % frames.len();
+        tracker.update(&frames[next]).expect("tracks").iterations
+    });
+}
+
+#[divan::bench(args = [3, 12, 25], sample_count = 10)]
+fn vision_tracked_noisy(bencher: Bencher, n: usize) {
+    bench_noisy_tracking(bencher, n, Sensors::Vision);
+}
+
+#[divan::bench(args = [3, 12, 25], sample_count = 10)]
+fn imu_tracked_noisy(bencher: Bencher, n: usize) {
+    bench_noisy_tracking(bencher, n, Sensors::Imu);
 }
 
 #[divan::bench(args = SEGMENTS, sample_count = 10)]

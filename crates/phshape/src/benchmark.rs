@@ -228,22 +228,16 @@ pub fn time_tracking(
 /// and back.
 const NOISY_FRAMES: usize = 64;
 
-/// Times [`Tracker::update`] on noisy frames of the benchmark rod of `n` segments: the rod
-/// bends by 1 % and back over 64 frames, each with its own draw of `noise` (seeded), cycled
-/// until `budget` is spent (at least `min_repetitions` frames). With noise every frame moves
-/// the estimate by about the noise, not by the motion alone: this is what a camera and IMUs
-/// deliver. The iterations reported are the median over the timed frames.
-pub fn time_noisy_tracking(
+/// 64 noisy frames of the benchmark rod of `n` segments: the rod bends by 1 % and back, each
+/// frame with its own draw of `noise` (seeded by `n`, so that runs agree).
+pub fn noisy_frames(
     n: usize,
     sensors: Sensors,
-    options: &ReconstructOptions,
     noise: &crate::study::noise::SensorNoise,
-    min_repetitions: usize,
-    budget: Duration,
-) -> Result<Timing, Error> {
+) -> Result<Vec<Measurements>, Error> {
     use rand::SeedableRng;
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed + n as u64);
-    let frames = (0..NOISY_FRAMES)
+    (0..NOISY_FRAMES)
         .map(|i| {
             let phase = (i as f64 / NOISY_FRAMES as f64 * std::f64::consts::TAU).cos();
             let bend = 1.0 - 0.01 * phase;
@@ -253,7 +247,22 @@ pub fn time_noisy_tracking(
                 &mut rng,
             ))
         })
-        .collect::<Result<Vec<_>, Error>>()?;
+        .collect()
+}
+
+/// Times [`Tracker::update`] on the [`noisy_frames`] of the benchmark rod, cycled until
+/// `budget` is spent (at least `min_repetitions` frames). With noise every frame moves the
+/// estimate by about the noise, not by the motion alone: this is what a camera and IMUs
+/// deliver. The iterations reported are the median over the timed frames.
+pub fn time_noisy_tracking(
+    n: usize,
+    sensors: Sensors,
+    options: &ReconstructOptions,
+    noise: &crate::study::noise::SensorNoise,
+    min_repetitions: usize,
+    budget: Duration,
+) -> Result<Timing, Error> {
+    let frames = noisy_frames(n, sensors, noise)?;
     let mut tracker = Tracker::new(&frames[0], options)?;
     // One untimed pass: the tracker follows the sequence from its start.
     for frame in &frames {
