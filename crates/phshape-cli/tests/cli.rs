@@ -241,13 +241,29 @@ fn the_default_estimate_is_noise_aware_and_takes_sigmas() {
     // Lengths stay hard; exact data are met to well within the noise.
     assert!(v["report"]["max_constraint_residual"].as_f64().unwrap() < 1e-8);
     assert!(v["report"]["max_position_residual"].as_f64().unwrap() < 0.5);
-    let out = phshape(&["reconstruct", &pose, "--sigma-position-mm=-1"]);
-    assert_eq!(out.status.code(), Some(2));
+    refused(
+        &["reconstruct", &pose, "--sigma-position-mm=-1"],
+        "--sigma-position-mm: -1 is not a positive number",
+    );
+    // A shape tolerance stops earlier but still meets the lengths; a negative one is refused.
+    let out = phshape(&["reconstruct", &pose, "--shape-tolerance-mm", "0.01"]);
+    assert!(out.status.success());
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert!(v["message"]
-        .as_str()
-        .unwrap()
-        .contains("--sigma-position-mm: -1 is not a positive number"));
+    assert_eq!(v["status"], "converged");
+    assert!(v["report"]["max_constraint_residual"].as_f64().unwrap() < 1e-8);
+    refused(
+        &["reconstruct", &pose, "--shape-tolerance-mm=-1"],
+        "--shape-tolerance-mm: -1 is not a length of 0 mm or more",
+    );
+}
+
+/// The command exits with 2 and a JSON message containing `message`.
+fn refused(args: &[&str], message: &str) {
+    let out = phshape(args);
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let said = v["message"].as_str().unwrap();
+    assert!(said.contains(message), "{args:?}: {said}");
 }
 
 #[test]

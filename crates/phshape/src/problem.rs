@@ -977,6 +977,21 @@ impl Problem for ReconstructionProblem {
         }
     }
 
+    /// The largest first-order displacement of a knot under the step `d`: the knots are
+    /// the prefix sums of the segment displacements, each a quadratic form.
+    fn shape_change(&self, x: &[f64], d: &[f64]) -> Option<f64> {
+        let templates = Templates::of(self.layout);
+        let mut moved = [0.0; 3];
+        let mut largest = 0.0f64;
+        for forms in &templates.displacements {
+            for (m, form) in moved.iter_mut().zip(forms) {
+                *m += form.directional_derivative(x, d);
+            }
+            largest = largest.max(moved.iter().map(|m| m * m).sum::<f64>());
+        }
+        Some(largest.sqrt())
+    }
+
     /// The gauge `(a_k, b_k) -> e^{i phi} (a_k, b_k)` (method section 3.2): the step is kept
     /// orthogonal to the orbit direction `i (a_j, b_j)` of the largest coefficient pair `j`.
     fn gauge_rows(&self, x: &[f64], rows: &mut RowWindows) {

@@ -235,6 +235,20 @@ impl LocalQuadratic {
         total
     }
 
+    /// `grad q(x) . d`, the first-order change of `q` along `d` (full-length vectors).
+    pub fn directional_derivative(&self, x: &[f64], d: &[f64]) -> f64 {
+        let (w, dw) = (self.window(x), self.window(d));
+        let nz = self.nonzeros();
+        let mut total = 0.0;
+        for &(i, j, m) in &nz.matrix {
+            total += 2.0 * m * w[j as usize] * dw[i as usize];
+        }
+        for &(i, g) in &nz.linear {
+            total += g * dw[i as usize];
+        }
+        total
+    }
+
     /// `out[offset + i] += scale * (grad q)_i`, the gradient written into a full-length vector.
     pub fn add_gradient(&self, x: &[f64], scale: f64, out: &mut [f64]) {
         let w = self.window(x);

@@ -68,6 +68,14 @@ pub struct ReconstructOptions {
     /// [`Reconstruction::posterior`] (for knot and sample uncertainties), even without
     /// outlier tests.
     pub uncertainty: bool,
+    /// Stop as converged once a full Newton step moves no knot by more than this, mm
+    /// ([`SolverOptions::shape_tolerance`]); `0` (the default) iterates to the KKT
+    /// tolerances. With noisy sensors the coefficients keep travelling along directions the
+    /// shape hardly depends on (the prior's parametrization of the curve), and most of a
+    /// tracked frame's iterations move the knots by hundredths of a millimetre: 0.01 mm
+    /// saves about half of them at N = 25 (`docs/performance.md`). Applies to the estimate's
+    /// solves, not to the refits of the sensor tests.
+    pub shape_tolerance_mm: f64,
 }
 
 /// How a reconstruction ended.
@@ -402,6 +410,10 @@ fn fit(
         num_segments: m.num_segments(),
     };
     let unit_mm = m.total_length_mm() / m.num_segments() as f64;
+    let solver_options = SolverOptions {
+        shape_tolerance: options.shape_tolerance_mm / unit_mm,
+        ..options.solver.clone()
+    };
     // Exact mode needs two seen knots for a displacement equation; the noise-aware estimate
     // uses any seen marker past the anchor.
     let has_positions = if exact {
@@ -460,7 +472,7 @@ fn fit(
                 tangents_only,
                 &Estimator::Exact,
                 &guess,
-                &options.solver,
+                &solver_options,
             );
             iterations += stage.report.iterations;
             history.extend(stage.history);
@@ -497,7 +509,7 @@ fn fit(
         full,
         estimator,
         &smooth_start,
-        &options.solver,
+        &solver_options,
     );
     iterations += stage.report.iterations;
     history.extend_from_slice(&stage.history);
@@ -518,9 +530,9 @@ fn fit(
         // The smooth start did not lead to a plausible solution: try the other branches and
         // keep the plausible solution of least elastic energy.
         let restart_options = SolverOptions {
-            max_iterations: options.solver.max_iterations.min(RESTART_ITERATIONS),
+            max_iterations: solver_options.max_iterations.min(RESTART_ITERATIONS),
             restore_first: true,
-            ..options.solver.clone()
+            ..solver_options.clone()
         };
         let mut best: Option<(f64, Stage)> = None;
         for (attempt, start) in init::alternative_starts(layout, &smooth_start, RESTARTS)

@@ -80,7 +80,10 @@ impl Tracker {
             .expect("the start is a finite solution of this layout");
         let mut tracker = Self {
             problem,
-            options: options.solver.clone(),
+            options: SolverOptions {
+                shape_tolerance: options.shape_tolerance_mm / unit_mm,
+                ..options.solver.clone()
+            },
             x,
             layout,
             unit_mm,
@@ -222,6 +225,42 @@ mod tests {
                     assert!((p - tracker.spline().knot_position_mm(k)).norm() < 1e-9);
                 }
             }
+        }
+    }
+
+    /// Noisy frames: a shape tolerance of 0.01 mm takes fewer iterations, every frame still
+    /// converged with the lengths met, the knots near the fully converged ones.
+    #[test]
+    fn a_shape_tolerance_stops_earlier_near_the_converged_shape() {
+        let noise = crate::study::noise::SensorNoise::gaussian(1.0, 2.5);
+        for sensors in [Sensors::Imu, Sensors::Vision] {
+            let frames = crate::benchmark::noisy_frames(12, sensors, &noise).unwrap();
+            let strict = crate::benchmark::estimate_only();
+            let loose = ReconstructOptions {
+                shape_tolerance_mm: 0.01,
+                ..strict.clone()
+            };
+            let mut trackers = [&strict, &loose].map(|o| Tracker::new(&frames[0], o).unwrap());
+            let mut iterations = [0, 0];
+            let mut knots = [vec![Vector3::zeros(); 13], vec![Vector3::zeros(); 13]];
+            let mut worst = 0.0f64;
+            for frame in &frames[1..] {
+                for (k, tracker) in trackers.iter_mut().enumerate() {
+                    let report = tracker.update(frame).unwrap();
+                    assert_eq!(report.termination, Termination::Converged, "{sensors:?}");
+                    assert!(report.max_constraint_violation <= 1e-12, "{report:?}");
+                    iterations[k] += report.iterations;
+                    tracker.knot_positions_mm(&mut knots[k]);
+                }
+                for (p, q) in knots[0].iter().zip(&knots[1]) {
+                    worst = worst.max((p - q).norm());
+                }
+            }
+            assert!(iterations[1] < iterations[0], "{sensors:?}: {iterations:?}");
+            assert!(
+                worst < 0.2,
+                "{sensors:?}: {worst} mm from the converged knots"
+            );
         }
     }
 

@@ -12,6 +12,9 @@ use phshape::ReconstructOptions;
 use std::fmt::Write;
 use std::time::Duration;
 
+/// The shape tolerance of the tolerant noisy-tracking columns, mm.
+const NOISY_SHAPE_TOLERANCE_MM: f64 = 0.01;
+
 /// Settings of a benchmark run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BenchSettings {
@@ -131,23 +134,43 @@ pub fn run(settings: &BenchSettings, mut progress: impl FnMut(&str)) -> anyhow::
     }
     // The noise of the default noise model: what the estimate is tuned for.
     let noise = SensorNoise::gaussian(1.0, 2.5);
+    let tolerant = ReconstructOptions {
+        shape_tolerance_mm: NOISY_SHAPE_TOLERANCE_MM,
+        ..estimate.clone()
+    };
     let _ = writeln!(
         out,
-        "\n## Tracked noisy frames (Gaussian 1 mm / 2.5 deg, a new draw every frame, the rod bending 1 % and back over 64 frames)\n\n| case | median us | p90 us | median iterations | frames timed |\n|---|---|---|---|---|"
+        "\n## Tracked noisy frames (Gaussian 1 mm / 2.5 deg, a new draw every frame, the rod bending 1 % and back over 64 frames)\n\nMedians over the frames timed; the last two columns stop at a shape tolerance of {NOISY_SHAPE_TOLERANCE_MM} mm (`--shape-tolerance-mm`).\n\n| case | median us | p90 us | iterations | median us, tolerance | iterations, tolerance | frames timed |\n|---|---|---|---|---|---|---|"
     );
     for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion] {
-        let mut points = Vec::new();
+        let (mut points, mut tolerant_points) = (Vec::new(), Vec::new());
         for &n in &settings.segments {
             let label = format!("{}, N = {n}", sensors.name());
             progress(&format!("noisy tracking {label}"));
             let t = time_noisy_tracking(n, sensors, &estimate, &noise, 3, settings.budget)?;
-            row(&mut out, &label, &t);
-            points.push((n, t.median));
-        }
-        if let Some(p) = growth_exponent(&points) {
+            let u = time_noisy_tracking(n, sensors, &tolerant, &noise, 3, settings.budget)?;
             let _ = writeln!(
                 out,
-                "| {}: time per frame ~ N^{p:.2} | | | | |",
+                "| {label} | {} | {} | {} | {} | {} | {}{} |",
+                micros(t.median),
+                micros(t.p90),
+                t.iterations,
+                micros(u.median),
+                u.iterations,
+                t.repetitions,
+                if t.converged && u.converged {
+                    ""
+                } else {
+                    " (not converged)"
+                }
+            );
+            points.push((n, t.median));
+            tolerant_points.push((n, u.median));
+        }
+        if let (Some(p), Some(q)) = (growth_exponent(&points), growth_exponent(&tolerant_points)) {
+            let _ = writeln!(
+                out,
+                "| {}: time per frame ~ N^{p:.2} | | | | ~ N^{q:.2} | | |",
                 sensors.name()
             );
         }

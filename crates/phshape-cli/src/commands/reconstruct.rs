@@ -34,6 +34,9 @@ pub struct Settings {
     /// The posterior and the sensor tests of the noise-aware estimate (off: the estimate
     /// alone, fastest, without `std_mm` and `sensors`).
     pub uncertainty: bool,
+    /// Stop once a Newton step moves no knot by more than this, mm (0: iterate to the KKT
+    /// tolerances; [`ReconstructOptions::shape_tolerance_mm`]).
+    pub shape_tolerance_mm: f64,
 }
 
 /// The length noise of extensible segments.
@@ -61,6 +64,7 @@ impl Settings {
             reject_outliers: false,
             outlier_significance: phshape::outliers::DEFAULT_SIGNIFICANCE,
             uncertainty: true,
+            shape_tolerance_mm: 0.0,
         }
     }
 
@@ -87,6 +91,10 @@ impl Settings {
         if !(a > 0.0 && a < 1.0) {
             anyhow::bail!("--outlier-significance: {a} is not a probability between 0 and 1");
         }
+        let tolerance = self.shape_tolerance_mm;
+        if !(tolerance >= 0.0 && tolerance.is_finite()) {
+            anyhow::bail!("--shape-tolerance-mm: {tolerance} is not a length of 0 mm or more");
+        }
         Ok(ReconstructOptions {
             mode: self.mode,
             estimator: self.estimator(mean_segment_mm)?,
@@ -96,6 +104,7 @@ impl Settings {
                 (true, false) => OutlierPolicy::Flag { significance: a },
             },
             uncertainty: self.uncertainty,
+            shape_tolerance_mm: tolerance,
             ..ReconstructOptions::default()
         })
     }

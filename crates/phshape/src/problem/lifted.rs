@@ -35,6 +35,8 @@ struct Scratch {
     orbit: Vec<f64>,
     /// One link's gradient on its window.
     link_row: Vec<f64>,
+    /// A step's coefficient part.
+    step: Vec<f64>,
 }
 
 /// Symmetric updates in coefficient indices, written into the band of `y`.
@@ -94,6 +96,7 @@ impl LiftedProblem {
             gauge: problem.gauge_pattern(),
             orbit: vec![0.0; nx],
             link_row: vec![0.0; markers.max_window()],
+            step: vec![0.0; nx],
         });
         Self {
             inner: problem,
@@ -350,6 +353,14 @@ impl Problem for LiftedProblem {
     /// The gauge moves only the coefficients: positions and links are invariant under it.
     fn has_gauge_orbit(&self) -> bool {
         self.inner.has_gauge_orbit()
+    }
+
+    /// The coefficient problem's measure (the knots), on the step's coefficient part.
+    fn shape_change(&self, y: &[f64], d: &[f64]) -> Option<f64> {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.coefficients(d, &mut s.step);
+        self.inner.shape_change(&s.x, &s.step)
     }
 
     fn gauge_orbit(&self, y: &[f64], orbit: &mut [f64]) {

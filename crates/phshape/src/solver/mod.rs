@@ -89,6 +89,12 @@ pub trait Problem {
     /// The whole orbit direction of the gauge symmetry at `x` into `orbit` (length `n`), for
     /// problems with [`Problem::has_gauge_orbit`].
     fn gauge_orbit(&self, _x: &[f64], _orbit: &mut [f64]) {}
+    /// How far the step `d` at `x` moves what the solution is used for (for a curve: its
+    /// knots), to first order, in the problem's units; `None` (the default) when the problem
+    /// has no such measure. Used by [`SolverOptions::shape_tolerance`].
+    fn shape_change(&self, _x: &[f64], _d: &[f64]) -> Option<f64> {
+        None
+    }
 }
 
 /// Solver settings. Tolerances are in the problem's own units.
@@ -105,6 +111,11 @@ pub struct SolverOptions {
     /// Before the SQP iterations, restore feasibility by Levenberg-Marquardt on `|c|^2`
     /// (useful from starts far from the constraints, such as restarts).
     pub restore_first: bool,
+    /// Also converged when a full Newton step, accepted, moved the solution by at most this
+    /// much ([`Problem::shape_change`]) and the new iterate meets `constraint_tolerance`: for
+    /// problems whose unknowns can still travel far along directions the solution barely
+    /// depends on. `0` (the default) keeps only the KKT test.
+    pub shape_tolerance: f64,
 }
 
 /// One iteration of a solve, kept when [`SolverOptions::record_history`] is set.
@@ -138,6 +149,7 @@ impl Default for SolverOptions {
             optimality_tolerance: 1e-9,
             record_history: false,
             restore_first: false,
+            shape_tolerance: 0.0,
         }
     }
 }

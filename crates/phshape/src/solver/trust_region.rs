@@ -94,6 +94,8 @@ pub struct SolverWorkspace {
     kkt: LiftedKkt,
     /// Whether `kkt` holds a valid factorization for the current iterate.
     kkt_factored: bool,
+    /// Whether the last tangential step was the full Newton step (inside the radius).
+    newton_full: bool,
     trial_x: Vec<f64>,
     trial_constraints: Vec<f64>,
     correction_constraints: Vec<f64>,
@@ -161,6 +163,7 @@ impl SolverWorkspace {
             normal,
             kkt,
             kkt_factored: false,
+            newton_full: false,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
             correction_constraints: vec![0.0; m],
@@ -334,6 +337,7 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
         return false;
     }
     if t_norm <= radius {
+        ws.newton_full = true;
         return true;
     }
     // The Cauchy point: steepest descent of the model within the null space.
@@ -693,6 +697,7 @@ pub fn solve<P: Problem>(
         let v_sq = dot(&ws.vectors.v, &ws.vectors.v);
         let t_radius = (radius * radius - v_sq).max(0.0).sqrt();
         let refactor = std::mem::replace(&mut fresh, false);
+        ws.newton_full = false;
         if !newton_tangential_step(ws, t_radius, refactor) {
             tangential_step(ws, t_radius);
         }
@@ -798,11 +803,46 @@ pub fn solve<P: Problem>(
             });
         }
         if accepted {
+            // A full Newton step that barely moved the solution: the last one needed.
+            let settled = options.shape_tolerance > 0.0
+                && ws.newton_full
+                && problem
+                    .shape_change(&ws.x, &vec.d)
+                    .is_some_and(|change| change <= options.shape_tolerance);
             // The trial's objective and constraints are those of the new iterate.
             std::mem::swap(&mut ws.x, &mut ws.trial_x);
             std::mem::swap(&mut ws.constraints, &mut ws.trial_constraints);
             (f, violation, optimality) = evaluate(problem, ws, Some(trial_f));
             fresh = true;
+            if settled {
+                // Back onto the constraints (the step met them to first order only): a few
+                // minimum-norm corrections, each with the normal equations at the new point.
+                for _ in 0..3 {
+                    if violation <= options.constraint_tolerance {
+                        break;
+                    }
+                    let correction = &mut ws.vectors.spare;
+                    ws.normal.min_norm_correction(
+                        &ws.rows,
+                        &ws.constraints,
+                        correction,
+                        &mut ws.row_scratch,
+                    );
+                    for (x, c) in ws.x.iter_mut().zip(correction.iter()) {
+                        *x += c;
+                    }
+                    (f, violation, optimality) = evaluate(problem, ws, None);
+                }
+            }
+            if settled && violation <= options.constraint_tolerance && optimality.is_finite() {
+                report.iterations = iteration + 1;
+                report.objective = f;
+                report.max_constraint_violation = violation;
+                report.worst_constraint = (m > 0).then(|| iamax(&ws.constraints));
+                report.optimality_residual = optimality;
+                report.termination = Termination::Converged;
+                return report;
+            }
         }
     }
     report
