@@ -289,18 +289,27 @@ struct Tracker {
 #[pymethods]
 impl Tracker {
     #[new]
-    #[pyo3(signature = (segment_lengths, *, exact=false, sigma_position_mm=None, sigma_tangent_deg=None, samples=101))]
+    #[pyo3(signature = (segment_lengths, *, exact=false, sigma_position_mm=None, sigma_tangent_deg=None, samples=101, shape_tolerance_mm=0.0))]
     fn new(
         segment_lengths: Vec<f64>,
         exact: bool,
         sigma_position_mm: Option<f64>,
         sigma_tangent_deg: Option<f64>,
         samples: usize,
+        shape_tolerance_mm: f64,
     ) -> PyResult<Self> {
         Measurements::new(segment_lengths.clone()).map_err(value_error)?;
+        if !(shape_tolerance_mm >= 0.0 && shape_tolerance_mm.is_finite()) {
+            return Err(value_error(format!(
+                "shape_tolerance_mm: {shape_tolerance_mm} is not a length of 0 mm or more"
+            )));
+        }
         Ok(Self {
             segment_lengths,
-            options: options(exact, sigma_position_mm, sigma_tangent_deg)?,
+            options: ReconstructOptions {
+                shape_tolerance_mm,
+                ..options(exact, sigma_position_mm, sigma_tangent_deg)?
+            },
             samples: check_samples(samples)?,
             previous: None,
         })

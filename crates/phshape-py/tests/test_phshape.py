@@ -115,6 +115,22 @@ def test_a_tracker_follows_a_moving_arm():
         previous = result.points
 
 
+def test_a_shape_tolerance_keeps_the_tracked_shape():
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 525.0, 13)
+    strict = phshape.Tracker([525.0 / 12] * 12, samples=21)
+    loose = phshape.Tracker([525.0 / 12] * 12, samples=21, shape_tolerance_mm=0.01)
+    for frame in range(10):
+        r = 350.0 + 5.0 * frame
+        tangents = np.stack([np.cos(s / r), np.sin(s / r), 0 * s], axis=1)
+        tangents += rng.normal(0.0, 0.04, tangents.shape)
+        a, b = strict.update(None, tangents), loose.update(None, tangents)
+        assert a.status == b.status == "converged"
+        assert np.abs(a.points - b.points).max() < 0.2
+    with pytest.raises(ValueError, match="shape_tolerance_mm"):
+        phshape.Tracker([100.0] * 3, shape_tolerance_mm=-1.0)
+
+
 def test_the_docstring_example_runs():
     import doctest
 

@@ -73,7 +73,11 @@ class Tracker:
         sigma_position_mm: Optional[float] = None,
         sigma_tangent_deg: Optional[float] = None,
         samples: int = 101,
-    ) -> None: ...
+        shape_tolerance_mm: float = 0.0,
+    ) -> None:
+        """``shape_tolerance_mm`` > 0 stops a frame once a Newton step moves no knot by more
+        than it (fewer iterations with noisy sensors; the knots stay within a few tolerances
+        of the fully converged ones)."""
     def update(self, positions: Optional[np.ndarray] = None, tangents: Optional[np.ndarray] = None) -> Result:
         """Reconstructs the next frame (arrays as for :func:`reconstruct`)."""
 
