@@ -81,7 +81,9 @@ pub struct ReconstructOptions {
 /// How a reconstruction ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Status {
-    /// Every constraint is met to tolerance and the shape is a stationary point of the energy.
+    /// Every constraint is met to tolerance and the shape is a stationary point of the energy
+    /// (with [`ReconstructOptions::shape_tolerance_mm`]: the last Newton step moved no knot by
+    /// more than it).
     Converged,
     /// The solver stopped before convergence; the shape is the last iterate.
     NotConverged,

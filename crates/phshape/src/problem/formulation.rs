@@ -60,8 +60,9 @@ impl Formulation {
         matches!(self.form, Form::Lifted(_))
     }
 
-    /// Solves from the coefficients `start`. The report's objective and constraint
-    /// violation are those of the coefficient problem at the solution.
+    /// Solves from the coefficients `start`. The report's constraint violation is that of
+    /// the coefficient problem's lengths at the solution; its objective, when lifted, the
+    /// lifted one (the same where the links are met).
     pub fn solve(&mut self, start: &[f64], options: &SolverOptions) -> SolverReport {
         match &self.form {
             Form::Coefficients(problem) => {

@@ -9,17 +9,19 @@
 //! from a warm start. Lifted, the unknowns are `y = (x, p)`, `p_l` the position of the
 //! `l`-th seen knot (relative to the anchor, `p_0 = 0`):
 //!
-//! `min E(x) + sum_l w |p_l - t_l|^2 / 2   s.t.   lengths(x) = l,   g_l(x) - (p_l - p_{l-1}) = 0`
+//! `min E(x) + sum_l w |p_l - t_l|^2 / 2   s.t.   lengths(x) = L,   g_l(x) - (p_l - p_{l-1}) = 0`
 //!
 //! The objective is quadratic in `p`, and the curvature of the valley sits in local equality
 //! constraints, which the SQP follows with its merit function (violations weighed by the
-//! multipliers, not by `1 / sigma^2`) and its second-order correction: 4-5 iterations at
-//! every N (`docs/performance.md`). The minimizers are the same: at a feasible `y` both
+//! multipliers, not by `1 / sigma^2`) and its second-order correction: on exact markers
+//! 4-5 iterations at every N, on noisy ones about half the coefficient form's
+//! (`docs/performance.md`). The minimizers are the same: at a feasible `y` both
 //! objectives agree, the length multipliers too, and the links' multipliers are the
 //! weighted suffix sums of the marker residuals.
 //!
 //! The `p_l` sit in `y` right after the coefficient block of their knot, so every window
-//! stays short and the Newton-KKT system banded. Nothing here allocates after [`LiftedProblem::new`].
+//! stays short and the Newton-KKT system banded. No method the solver calls per iteration
+//! allocates.
 
 use super::{Markers, ReconstructionProblem};
 use crate::measurements::Measurements;

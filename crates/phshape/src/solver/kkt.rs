@@ -18,6 +18,11 @@
 //! solves and a 2 x 2 system), or, for systems small enough to be stored densely, takes the
 //! dense row directly. Short chains are likewise added densely instead of lifted.
 //!
+//! Unknowns with a diagonal Hessian ([`Hessian::diagonal`]: the lifted marker positions) are
+//! eliminated before the factorization: `t_p = (r_p - sum_i A_ip y_i) / W_pp`, and the rows
+//! that share such an unknown are coupled by `-A_ip A_jp / W_pp` (a Schur complement on a
+//! diagonal block), which keeps the band of the lifted problem narrow.
+//!
 //! Both keep their ordering while the row windows stay put (the local gauge row moves only
 //! when the largest coefficient pair changes) and reuse every buffer.
 

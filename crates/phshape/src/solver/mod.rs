@@ -158,7 +158,8 @@ impl Default for SolverOptions {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Termination {
-    /// The KKT conditions hold to tolerance.
+    /// The KKT conditions hold to tolerance (or, with [`SolverOptions::shape_tolerance`], the
+    /// constraints do and the last full Newton step moved the solution by less than it).
     Converged,
     /// The constraints cannot be met: the iterates stopped reducing the constraint violation
     /// (a local minimizer of the violation) with the violation above tolerance.
