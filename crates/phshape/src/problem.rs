@@ -977,6 +977,47 @@ impl Problem for ReconstructionProblem {
         }
     }
 
+    /// The noise-aware spatial problem: the step's component along the local phase
+    /// `i (a_k, b_k)` of each coefficient pair taken as a rotation `e^{i theta_k}`, the rest
+    /// added. Between noisy frames most of a step is such a phase (the prior alone decides
+    /// it, the knots hardly depend on it), and along a straight line a rotation changes
+    /// `|(a_k, b_k)|`, hence the lengths, to second order. The exact problem keeps `x + d`: its
+    /// path decides its solution branch (as for the gauge orbit).
+    fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) {
+        if !self.has_gauge_orbit() {
+            for ((o, x), d) in out.iter_mut().zip(x).zip(d) {
+                *o = x + d;
+            }
+            return;
+        }
+        for ((o, v), s) in out
+            .chunks_exact_mut(4)
+            .zip(x.chunks_exact(4))
+            .zip(d.chunks_exact(4))
+        {
+            let norm_sq: f64 = v.iter().map(|c| c * c).sum();
+            // i (a, b) = (-Im a, Re a, -Im b, Re b).
+            let orbit = [-v[1], v[0], -v[3], v[2]];
+            let theta = if norm_sq > 0.0 {
+                orbit.iter().zip(s).map(|(o, s)| o * s).sum::<f64>() / norm_sq
+            } else {
+                0.0
+            };
+            let (c, sn) = (theta.cos(), theta.sin());
+            for i in 0..4 {
+                o[i] = c * v[i] + sn * orbit[i] + (s[i] - theta * orbit[i]);
+            }
+        }
+    }
+
+    /// The noise-aware problem (lengths the only constraints): yes; the exact one keeps
+    /// Steihaug's method, whose path decides its solution branch.
+    fn shifted_newton(&self) -> bool {
+        self.kinds
+            .iter()
+            .all(|k| matches!(k, ConstraintKind::Length { .. }))
+    }
+
     /// The largest first-order displacement of a knot under the step `d`: the knots are
     /// the prefix sums of the segment displacements, each a quadratic form.
     fn shape_change(&self, x: &[f64], d: &[f64]) -> Option<f64> {
@@ -1047,6 +1088,54 @@ mod tests {
             m = m.with_tangent(k, t).unwrap();
         }
         m
+    }
+
+    #[test]
+    fn the_retraction_turns_phase_steps_and_agrees_to_first_order() {
+        let layout = Layout {
+            mode: Mode::Spatial,
+            num_segments: 3,
+        };
+        let m = measurements(3, false, 9);
+        let noise_aware = Selection {
+            positions: true,
+            tangents: true,
+        };
+        let problem =
+            ReconstructionProblem::map(layout, &m, 1.0, noise_aware, &NoiseModel::default());
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let n = problem.num_variables();
+        let x: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        // A pure local phase step, theta_k per coefficient pair: the pairs keep their norms.
+        let mut d = vec![0.0; n];
+        for (dk, v) in d.chunks_exact_mut(4).zip(x.chunks_exact(4)) {
+            let theta = rng.gen_range(-0.5..0.5);
+            dk.copy_from_slice(&[-v[1] * theta, v[0] * theta, -v[3] * theta, v[2] * theta]);
+        }
+        let mut out = vec![0.0; n];
+        problem.retract(&x, &d, &mut out);
+        for (o, v) in out.chunks_exact(4).zip(x.chunks_exact(4)) {
+            let norm = |w: &[f64]| w.iter().map(|c| c * c).sum::<f64>();
+            assert!((norm(o) - norm(v)).abs() < 1e-12);
+        }
+        // Any step: the retraction is x + d up to second order.
+        let step: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let mut gap = |h: f64| {
+            let d: Vec<f64> = step.iter().map(|s| h * s).collect();
+            problem.retract(&x, &d, &mut out);
+            out.iter()
+                .zip(&x)
+                .zip(&d)
+                .map(|((o, x), d)| (o - x - d).abs())
+                .fold(0.0, f64::max)
+        };
+        let (coarse, fine) = (gap(1e-3), gap(1e-4));
+        assert!(coarse < 1e-5 && fine < coarse / 50.0, "{coarse} {fine}");
+        // The exact problem steps along the straight line.
+        let exact = ReconstructionProblem::exact(layout, &m, 1.0, ALL_SENSORS);
+        exact.retract(&x, &d, &mut out);
+        assert!(out.iter().zip(&x).zip(&d).all(|((o, x), d)| *o == x + d));
+        assert!(problem.shifted_newton() && !exact.shifted_newton());
     }
 
     #[test]

@@ -357,6 +357,24 @@ impl Problem for LiftedProblem {
         self.inner.has_gauge_orbit()
     }
 
+    fn shifted_newton(&self) -> bool {
+        self.inner.shifted_newton()
+    }
+
+    /// The coefficient problem's retraction on the coefficients, the positions added.
+    fn retract(&self, y: &[f64], d: &[f64], out: &mut [f64]) {
+        for ((o, y), d) in out.iter_mut().zip(y).zip(d) {
+            *o = y + d;
+        }
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.coefficients(d, &mut s.step);
+        self.inner.retract(&s.x, &s.step, &mut s.gradient);
+        for (&v, &i) in s.gradient.iter().zip(&self.to_y) {
+            out[i] = v;
+        }
+    }
+
     /// The coefficient problem's measure (the knots), on the step's coefficient part.
     fn shape_change(&self, y: &[f64], d: &[f64]) -> Option<f64> {
         let s = &mut *self.scratch.borrow_mut();

@@ -95,6 +95,20 @@ pub trait Problem {
     fn shape_change(&self, _x: &[f64], _d: &[f64]) -> Option<f64> {
         None
     }
+    /// The trial point of the step `d` at `x` into `out`: `x + d` (the default), or a point
+    /// that agrees with it to first order and follows the problem's geometry.
+    fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) {
+        for ((o, x), d) in out.iter_mut().zip(x).zip(d) {
+            *o = x + d;
+        }
+    }
+    /// Whether, where the Hessian has negative curvature on the constraints' null space, the
+    /// Newton step of `W + delta I` is tried before Steihaug's method (default: no; see
+    /// [`solve`](crate::solver::solve)). A problem whose solution branch the path decides
+    /// may prefer the default.
+    fn shifted_newton(&self) -> bool {
+        false
+    }
 }
 
 /// Solver settings. Tolerances are in the problem's own units.

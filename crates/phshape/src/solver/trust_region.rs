@@ -10,7 +10,13 @@
 //!   (constraints and gauge rows) within the rest of the radius: the Newton-KKT step when it
 //!   fits and has positive curvature, otherwise Steihaug's projected conjugate gradients,
 //!   which follow negative curvature to the boundary instead of needing a positive-definite
-//!   `W`.
+//!   `W`. Problems that allow it ([`Problem::shifted_newton`]) first try the Newton step of
+//!   `W + delta I`, `delta` growing tenfold from `1e-3 |W|`: with noisy data negative
+//!   curvature is common and Steihaug's method needed hundreds of projected products per
+//!   step; a shifted step along negative curvature goes to the boundary.
+//!
+//! The trial point is the problem's retraction of `x + d` ([`Problem::retract`]; by default
+//! `x + d` itself).
 //!
 //! The step is judged on the merit `f + nu |c|_2` by the ratio of actual to predicted
 //! reduction, with a second-order correction against the Maratos effect; multipliers are the
@@ -36,6 +42,10 @@ const STATIONARY_VIOLATION: f64 = 1e-3;
 /// How far above the optimality tolerance a feasible point may stop when the trust region
 /// collapses at the floor of floating point (ill-conditioned constraints).
 const FLOOR_FACTOR: f64 = 1e3;
+/// The first and the largest shift of `W + delta I` for a Newton step on a Hessian with
+/// negative curvature, relative to the Hessian's scale.
+const SHIFT_START: f64 = 1e-3;
+const SHIFT_END: f64 = 1.0;
 /// A predicted merit reduction below this times `max(1, |merit|)` is roundoff: nothing left
 /// to gain in floating point.
 const NEGLIGIBLE_DECREASE: f64 = 1e-14;
@@ -94,6 +104,10 @@ pub struct SolverWorkspace {
     kkt: LiftedKkt,
     /// Whether `kkt` holds a valid factorization for the current iterate.
     kkt_factored: bool,
+    /// The shift `delta` of the factored KKT system's `W + delta I` (0: `W` itself).
+    kkt_shift: f64,
+    /// Whether the problem takes shifted Newton steps ([`Problem::shifted_newton`]).
+    shift_allowed: bool,
     /// Whether the last tangential step was the full Newton step (inside the radius).
     newton_full: bool,
     trial_x: Vec<f64>,
@@ -163,6 +177,8 @@ impl SolverWorkspace {
             normal,
             kkt,
             kkt_factored: false,
+            kkt_shift: 0.0,
+            shift_allowed: problem.shifted_newton(),
             newton_full: false,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
@@ -312,30 +328,70 @@ fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
 /// same.
 fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool) -> bool {
     if refactor {
+        ws.kkt_shift = 0.0;
         ws.kkt_factored = ws
             .kkt
             .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref());
     }
-    if !ws.kkt_factored {
-        return false;
-    }
+    let t_norm = loop {
+        if !ws.kkt_factored {
+            return false;
+        }
+        let vec = &mut ws.vectors;
+        for (r, l) in vec.residual.iter_mut().zip(&vec.linear) {
+            *r = -l;
+        }
+        if !ws.kkt.solve(&vec.residual, &mut vec.t) {
+            return false;
+        }
+        ws.hessian.mul_vec(&vec.t, &mut vec.product);
+        let t_sq = dot(&vec.t, &vec.t);
+        let true_curvature = dot(&vec.t, &vec.product);
+        let curvature = true_curvature + ws.kkt_shift * t_sq;
+        let t_norm = t_sq.sqrt();
+        // With positive curvature the solve gives `linear . t = -t^T W t < 0`; at a step too
+        // short to matter (near convergence) the sign is roundoff, and Steihaug would find the
+        // same.
+        let negligible = t_norm <= 1e-9 * (1.0 + radius);
+        let descent = dot(&vec.linear, &vec.t) < 0.0 || negligible;
+        if descent && curvature > 0.0 {
+            if ws.kkt_shift > 0.0 && true_curvature <= 0.0 && t_norm > 0.0 {
+                // A descent direction of negative curvature: the model falls all the way
+                // to the boundary (as Steihaug's method would go).
+                let s = radius / t_norm;
+                for t in vec.t.iter_mut() {
+                    *t *= s;
+                }
+                return true;
+            }
+            break t_norm;
+        }
+        // Negative curvature on the null space: the step of `W + delta I` (Levenberg-
+        // Marquardt), delta growing tenfold from a thousandth of `W`'s scale, instead of
+        // Steihaug's many projected products.
+        let scale = ws.hessian.scale();
+        let shift = if ws.kkt_shift == 0.0 {
+            SHIFT_START * scale
+        } else {
+            10.0 * ws.kkt_shift
+        };
+        if !ws.shift_allowed || shift.is_nan() || shift > SHIFT_END * scale {
+            return false;
+        }
+        let n = ws.hessian.dim();
+        for i in 0..n {
+            ws.hessian.band.add_lower(i, i, shift);
+        }
+        ws.kkt_factored = ws
+            .kkt
+            .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref());
+        for i in 0..n {
+            ws.hessian.band.add_lower(i, i, -shift);
+        }
+        ws.kkt_shift = shift;
+    };
+    let shift = ws.kkt_shift;
     let vec = &mut ws.vectors;
-    for (r, l) in vec.residual.iter_mut().zip(&vec.linear) {
-        *r = -l;
-    }
-    if !ws.kkt.solve(&vec.residual, &mut vec.t) {
-        return false;
-    }
-    ws.hessian.mul_vec(&vec.t, &mut vec.product);
-    let curvature = dot(&vec.t, &vec.product);
-    let t_norm = norm(&vec.t);
-    // With positive curvature the solve gives `linear . t = -t^T W t < 0`; at a step too short
-    // to matter (near convergence) the sign is roundoff, and Steihaug would find the same.
-    let negligible = t_norm <= 1e-9 * (1.0 + radius);
-    let descent = dot(&vec.linear, &vec.t) < 0.0 || negligible;
-    if !(descent && curvature > 0.0) {
-        return false;
-    }
     if t_norm <= radius {
         ws.newton_full = true;
         return true;
@@ -348,10 +404,8 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
         &mut ws.row_scratch,
     );
     ws.hessian.mul_vec(&vec.residual, &mut vec.product);
-    let (rr, rwr) = (
-        dot(&vec.residual, &vec.residual),
-        dot(&vec.residual, &vec.product),
-    );
+    let rr = dot(&vec.residual, &vec.residual);
+    let rwr = dot(&vec.residual, &vec.product) + shift * rr;
     if !(rwr > 0.0 && rr > 0.0) {
         return false;
     }
@@ -735,9 +789,7 @@ pub fn solve<P: Problem>(
             return report;
         }
 
-        for ((t, x), d) in ws.trial_x.iter_mut().zip(&ws.x).zip(&vec.d) {
-            *t = x + d;
-        }
+        problem.retract(&ws.x, &vec.d, &mut ws.trial_x);
         let (mut trial_f, trial_merit) =
             merit_at(problem, penalty, &ws.trial_x, &mut ws.trial_constraints);
         let roundoff = 1e-15 * merit.abs().max(1e-300) * 10.0;
