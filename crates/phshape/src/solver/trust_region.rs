@@ -46,6 +46,8 @@ const FLOOR_FACTOR: f64 = 1e3;
 /// negative curvature, relative to the Hessian's scale.
 const SHIFT_START: f64 = 1e-3;
 const SHIFT_END: f64 = 1.0;
+/// A shifted Newton step shorter than this share of the radius counts as short.
+const SHIFTED_MIN_SHARE: f64 = 0.1;
 /// A predicted merit reduction below this times `max(1, |merit|)` is roundoff: nothing left
 /// to gain in floating point.
 const NEGLIGIBLE_DECREASE: f64 = 1e-14;
@@ -108,6 +110,8 @@ pub struct SolverWorkspace {
     kkt_shift: f64,
     /// Whether the problem takes shifted Newton steps ([`Problem::shifted_newton`]).
     shift_allowed: bool,
+    /// Shifted Newton steps in a row that were short ([`SHIFTED_MIN_SHARE`]).
+    short_shifted: usize,
     /// Whether the last tangential step was the full Newton step (inside the radius).
     newton_full: bool,
     trial_x: Vec<f64>,
@@ -179,6 +183,7 @@ impl SolverWorkspace {
             kkt_factored: false,
             kkt_shift: 0.0,
             shift_allowed: problem.shifted_newton(),
+            short_shifted: 0,
             newton_full: false,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
@@ -355,6 +360,19 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
         let negligible = t_norm <= 1e-9 * (1.0 + radius);
         let descent = dot(&vec.linear, &vec.t) < 0.0 || negligible;
         if descent && curvature > 0.0 {
+            if ws.kkt_shift > 0.0 && t_norm < SHIFTED_MIN_SHARE * radius {
+                // A shifted step far inside the radius: once in a while that is right, twice
+                // running the shift is holding the solve back (it crawled for hundreds of
+                // iterations on some noisy frames at N = 100), and Steihaug's method uses the
+                // room and the negative curvature.
+                ws.short_shifted += 1;
+                if ws.short_shifted >= 2 {
+                    ws.short_shifted = 0;
+                    return false;
+                }
+            } else if ws.kkt_shift > 0.0 {
+                ws.short_shifted = 0;
+            }
             if ws.kkt_shift > 0.0 && true_curvature <= 0.0 && t_norm > 0.0 {
                 // A descent direction of negative curvature: the model falls all the way
                 // to the boundary (as Steihaug's method would go).
@@ -655,6 +673,7 @@ pub fn solve<P: Problem>(
     let ws = workspace;
     ws.x.copy_from_slice(x0);
     ws.history.clear();
+    ws.short_shifted = 0;
     ws.multipliers.fill(0.0);
     let restoration_steps = if options.restore_first && m > 0 {
         restore_feasibility(
