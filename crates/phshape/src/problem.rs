@@ -454,6 +454,10 @@ pub(crate) struct ReconstructionProblem {
     markers: Markers,
     constraints: Vec<LocalQuadratic>,
     kinds: Vec<ConstraintKind>,
+    /// Whether the solver's path decides which solution this problem's solve reports (the
+    /// exact estimator: its measurement constraints have several branches): the solver then
+    /// keeps plain steps ([`Problem::retract`], [`Problem::shifted_newton`]).
+    pub(crate) branch_sensitive: bool,
 }
 
 impl ReconstructionProblem {
@@ -516,6 +520,7 @@ impl ReconstructionProblem {
             markers: Markers::empty(layout),
             constraints,
             kinds,
+            branch_sensitive: true,
         }
     }
 
@@ -540,6 +545,7 @@ impl ReconstructionProblem {
                 tangents: false,
             },
         );
+        problem.branch_sensitive = false;
         if let Some(sigma_length_mm) = noise.sigma_length_mm {
             // Extensible segments: each nominal length is a measurement, not a constraint.
             let weight = (unit_mm / sigma_length_mm).powi(2);
@@ -977,14 +983,14 @@ impl Problem for ReconstructionProblem {
         }
     }
 
-    /// The noise-aware spatial problem: the step's component along the local phase
+    /// Spatial, unless branch-sensitive: the step's component along the local phase
     /// `i (a_k, b_k)` of each coefficient pair taken as a rotation `e^{i theta_k}`, the rest
     /// added. Between noisy frames most of a step is such a phase (the prior alone decides
     /// it, the knots hardly depend on it), and along a straight line a rotation changes
-    /// `|(a_k, b_k)|`, hence the lengths, to second order. The exact problem keeps `x + d`: its
-    /// path decides its solution branch (as for the gauge orbit).
+    /// `|(a_k, b_k)|`, hence the lengths, to second order. The exact estimator keeps `x + d`:
+    /// its path decides its solution branch (as for the gauge orbit).
     fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) {
-        if !self.has_gauge_orbit() {
+        if self.branch_sensitive || self.layout.mode == Mode::Planar {
             for ((o, x), d) in out.iter_mut().zip(x).zip(d) {
                 *o = x + d;
             }
@@ -1010,12 +1016,10 @@ impl Problem for ReconstructionProblem {
         }
     }
 
-    /// The noise-aware problem (lengths the only constraints): yes; the exact one keeps
-    /// Steihaug's method, whose path decides its solution branch.
+    /// Unless branch-sensitive (the exact estimator keeps Steihaug's method, whose path
+    /// decides its solution branch).
     fn shifted_newton(&self) -> bool {
-        self.kinds
-            .iter()
-            .all(|k| matches!(k, ConstraintKind::Length { .. }))
+        !self.branch_sensitive
     }
 
     /// The largest first-order displacement of a knot under the step `d`: the knots are

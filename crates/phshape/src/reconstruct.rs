@@ -468,15 +468,12 @@ fn fit(
         (Some(x), _) => x,
         (None, Some(source)) if has_positions => {
             let guess = initial_guess(layout, &source, unit_mm, tangents_only);
-            let stage = run_stage(
-                layout,
-                &source,
-                unit_mm,
-                tangents_only,
-                &Estimator::Exact,
-                &guess,
-                &solver_options,
-            );
+            let mut problem =
+                build_problem(layout, &source, unit_mm, tangents_only, &Estimator::Exact);
+            // For the noise-aware estimate this solve only seeds the next one: the solver
+            // may take its faster steps.
+            problem.branch_sensitive = exact;
+            let stage = solve_stage(problem, &guess, &solver_options);
             iterations += stage.report.iterations;
             history.extend(stage.history);
             if stage.report.termination == Termination::Converged {
