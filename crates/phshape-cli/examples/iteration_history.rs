@@ -12,13 +12,11 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let usage = "usage: iteration_history N vision|imu|fusion|p23 cold|warm";
     let n: usize = args.get(1).ok_or_else(|| anyhow::anyhow!(usage))?.parse()?;
-    let sensors = match args.get(2).map(String::as_str) {
-        Some("vision") => Sensors::Vision,
-        Some("imu") => Sensors::Imu,
-        Some("fusion") => Sensors::Fusion,
-        Some("p23") => Sensors::P23,
-        _ => anyhow::bail!(usage),
-    };
+    let sensors: Sensors = args
+        .get(2)
+        .ok_or_else(|| anyhow::anyhow!(usage))?
+        .parse()
+        .map_err(anyhow::Error::msg)?;
     let warm = match args.get(3).map(String::as_str) {
         Some("warm") => true,
         Some("cold") => false,

@@ -4,7 +4,7 @@
 //! one's. The numbers of `docs/performance.md` on the shape tolerance come from it.
 //!
 //! ```text
-//! cargo run --release -p phshape-cli --example shape_tolerance -- N vision|imu|fusion TOLERANCE_MM
+//! cargo run --release -p phshape-cli --example shape_tolerance -- N vision|imu|fusion|p23 TOLERANCE_MM
 //! ```
 
 use phshape::benchmark::{estimate_only, noisy_frames, Sensors};
@@ -15,14 +15,13 @@ use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let usage = "usage: shape_tolerance N vision|imu|fusion TOLERANCE_MM";
+    let usage = "usage: shape_tolerance N vision|imu|fusion|p23 TOLERANCE_MM";
     let n: usize = args.get(1).ok_or_else(|| anyhow::anyhow!(usage))?.parse()?;
-    let sensors = match args.get(2).map(String::as_str) {
-        Some("vision") => Sensors::Vision,
-        Some("imu") => Sensors::Imu,
-        Some("fusion") => Sensors::Fusion,
-        _ => anyhow::bail!(usage),
-    };
+    let sensors: Sensors = args
+        .get(2)
+        .ok_or_else(|| anyhow::anyhow!(usage))?
+        .parse()
+        .map_err(anyhow::Error::msg)?;
     let tolerance_mm: f64 = args.get(3).ok_or_else(|| anyhow::anyhow!(usage))?.parse()?;
     let frames = noisy_frames(n, sensors, &SensorNoise::gaussian(1.0, 2.5))?;
     let strict = estimate_only();

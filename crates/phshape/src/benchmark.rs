@@ -40,6 +40,23 @@ impl Sensors {
     }
 }
 
+impl std::str::FromStr for Sensors {
+    type Err = String;
+
+    /// `vision`, `imu`, `fusion` or `p23` (case-insensitive).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "vision" => Ok(Self::Vision),
+            "imu" => Ok(Self::Imu),
+            "fusion" => Ok(Self::Fusion),
+            "p23" => Ok(Self::P23),
+            _ => Err(format!(
+                "'{s}' is not a sensor mix: vision, imu, fusion or p23"
+            )),
+        }
+    }
+}
+
 impl std::fmt::Display for Sensors {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
@@ -359,6 +376,18 @@ mod tests {
             t.converged && t.repetitions >= NOISY_FRAMES && t.iterations > 0,
             "{t:?}"
         );
+    }
+
+    #[test]
+    fn sensor_mixes_parse_from_their_names() {
+        for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+            let name = format!("{sensors:?}");
+            assert_eq!(name.parse::<Sensors>(), Ok(sensors));
+        }
+        assert!("camera"
+            .parse::<Sensors>()
+            .unwrap_err()
+            .contains("'camera'"));
     }
 
     #[test]

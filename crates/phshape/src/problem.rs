@@ -1070,6 +1070,14 @@ mod tests {
         tangents: true,
     };
 
+    /// The spatial layout of `n` segments.
+    fn spatial(n: usize) -> Layout {
+        Layout {
+            mode: Mode::Spatial,
+            num_segments: n,
+        }
+    }
+
     fn measurements(n: usize, planar: bool, seed: u64) -> Measurements {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let z = |rng: &mut rand::rngs::StdRng| {
@@ -1096,10 +1104,7 @@ mod tests {
 
     #[test]
     fn the_retraction_turns_phase_steps_and_agrees_to_first_order() {
-        let layout = Layout {
-            mode: Mode::Spatial,
-            num_segments: 3,
-        };
+        let layout = spatial(3);
         let m = measurements(3, false, 9);
         let noise_aware = Selection {
             positions: true,
@@ -1205,10 +1210,7 @@ mod tests {
 
     #[test]
     fn the_gauge_leaves_cost_and_constraint_norms_unchanged() {
-        let layout = Layout {
-            mode: Mode::Spatial,
-            num_segments: 4,
-        };
+        let layout = spatial(4);
         let m = measurements(4, false, 3);
         let problem = ReconstructionProblem::exact(layout, &m, 1.0, ALL_SENSORS);
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);

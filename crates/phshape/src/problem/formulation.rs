@@ -3,8 +3,8 @@
 //!
 //! Lifting pays from four markers on. On exact markers it holds warm starts at 4-5
 //! iterations for every N, where the coefficient form needed 10 at N = 12 and 53 at N = 100;
-//! on noisy markers (1 mm, frame to frame) it needs about half the coefficient form's
-//! iterations (N = 4: 5 against 10, N = 25: 27 against 42). An iteration costs more: the
+//! on noisy markers (1 mm, frame to frame) it needed about half the coefficient form's
+//! iterations when it was introduced (`docs/performance.md`). An iteration costs more: the
 //! positions are eliminated from the Newton-KKT system ([`crate::solver::Hessian::diagonal`]),
 //! which leaves a band a little wider than the coefficient form's lifted chain, and with
 //! three markers or fewer the coefficient form adds its chain densely to a KKT system of

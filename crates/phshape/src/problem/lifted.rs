@@ -37,8 +37,9 @@ struct Scratch {
     orbit: Vec<f64>,
     /// One link's gradient on its window.
     link_row: Vec<f64>,
-    /// A step's coefficient part.
+    /// A step's coefficient part, and the retracted coefficients.
     step: Vec<f64>,
+    retracted: Vec<f64>,
 }
 
 /// Symmetric updates in coefficient indices, written into the band of `y`.
@@ -99,6 +100,7 @@ impl LiftedProblem {
             orbit: vec![0.0; nx],
             link_row: vec![0.0; markers.max_window()],
             step: vec![0.0; nx],
+            retracted: vec![0.0; nx],
         });
         Self {
             inner: problem,
@@ -369,8 +371,8 @@ impl Problem for LiftedProblem {
         let s = &mut *self.scratch.borrow_mut();
         self.coefficients(y, &mut s.x);
         self.coefficients(d, &mut s.step);
-        self.inner.retract(&s.x, &s.step, &mut s.gradient);
-        for (&v, &i) in s.gradient.iter().zip(&self.to_y) {
+        self.inner.retract(&s.x, &s.step, &mut s.retracted);
+        for (&v, &i) in s.retracted.iter().zip(&self.to_y) {
             out[i] = v;
         }
     }

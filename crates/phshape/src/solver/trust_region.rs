@@ -108,7 +108,8 @@ pub struct SolverWorkspace {
     kkt_factored: bool,
     /// The shift `delta` of the factored KKT system's `W + delta I` (0: `W` itself).
     kkt_shift: f64,
-    /// Whether the problem takes shifted Newton steps ([`Problem::shifted_newton`]).
+    /// Whether this solve's problem takes shifted Newton steps ([`Problem::shifted_newton`]),
+    /// read when the solve starts (a workspace may serve several problems of one shape).
     shift_allowed: bool,
     /// Shifted Newton steps in a row that were short ([`SHIFTED_MIN_SHARE`]).
     short_shifted: usize,
@@ -182,7 +183,7 @@ impl SolverWorkspace {
             kkt,
             kkt_factored: false,
             kkt_shift: 0.0,
-            shift_allowed: problem.shifted_newton(),
+            shift_allowed: false,
             short_shifted: 0,
             newton_full: false,
             trial_x: vec![0.0; n],
@@ -674,6 +675,7 @@ pub fn solve<P: Problem>(
     ws.x.copy_from_slice(x0);
     ws.history.clear();
     ws.short_shifted = 0;
+    ws.shift_allowed = problem.shifted_newton();
     ws.multipliers.fill(0.0);
     let restoration_steps = if options.restore_first && m > 0 {
         restore_feasibility(
@@ -703,12 +705,18 @@ pub fn solve<P: Problem>(
     // After a rejected step the iterate and its multipliers are unchanged: the Hessian and
     // the KKT factorization are reused, and only the steps for the smaller radius are solved.
     let mut fresh = true;
+    // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
+    let mut settled_converged = false;
     for iteration in restoration_steps..=options.max_iterations {
         report.iterations = iteration;
         report.objective = f;
         report.max_constraint_violation = violation;
         report.worst_constraint = (m > 0).then(|| iamax(&ws.constraints));
         report.optimality_residual = optimality;
+        if settled_converged {
+            report.termination = Termination::Converged;
+            return report;
+        }
         if !(f.is_finite() && violation.is_finite() && optimality.is_finite()) {
             report.termination = Termination::NumericalFailure;
             return report;
@@ -905,15 +913,8 @@ pub fn solve<P: Problem>(
                     (f, violation, optimality) = evaluate(problem, ws, None);
                 }
             }
-            if settled && violation <= options.constraint_tolerance && optimality.is_finite() {
-                report.iterations = iteration + 1;
-                report.objective = f;
-                report.max_constraint_violation = violation;
-                report.worst_constraint = (m > 0).then(|| iamax(&ws.constraints));
-                report.optimality_residual = optimality;
-                report.termination = Termination::Converged;
-                return report;
-            }
+            settled_converged =
+                settled && violation <= options.constraint_tolerance && optimality.is_finite();
         }
     }
     report
