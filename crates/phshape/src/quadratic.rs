@@ -225,14 +225,22 @@ impl LocalQuadratic {
     pub fn value(&self, x: &[f64]) -> f64 {
         let w = self.window(x);
         let nz = self.nonzeros();
-        let mut total = self.constant;
-        for &(i, j, m) in &nz.matrix {
-            total += m * w[i as usize] * w[j as usize];
+        // Four interleaved partial sums: one running sum would be a chain of dependent
+        // additions (the objective and the constraints are evaluated at every trial point).
+        let mut sums = [0.0; 4];
+        let terms = nz.matrix.chunks_exact(4);
+        let rest: f64 = terms
+            .remainder()
+            .iter()
+            .map(|&(i, j, m)| m * w[i as usize] * w[j as usize])
+            .sum();
+        for chunk in terms {
+            for (sum, &(i, j, m)) in sums.iter_mut().zip(chunk) {
+                *sum += m * w[i as usize] * w[j as usize];
+            }
         }
-        for &(i, g) in &nz.linear {
-            total += g * w[i as usize];
-        }
-        total
+        let linear: f64 = nz.linear.iter().map(|&(i, g)| g * w[i as usize]).sum();
+        self.constant + ((sums[0] + sums[2]) + (sums[1] + sums[3])) + rest + linear
     }
 
     /// `grad q(x) . d`, the first-order change of `q` along `d` (full-length vectors).

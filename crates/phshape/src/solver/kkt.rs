@@ -523,12 +523,8 @@ impl LiftedKkt {
                     .rposition(|v| *v != 0.0)
                     .map_or(0, |i| i + 1);
                 for (i, &vi) in running[..support].iter().enumerate() {
-                    let ri = weight * vi;
-                    if ri == 0.0 {
-                        continue;
-                    }
-                    for (j, &vj) in running[..support].iter().enumerate() {
-                        self.lu.add(i, j, ri * vj);
+                    if vi != 0.0 {
+                        self.lu.add_to_row(i, 0, weight * vi, &running[..support]);
                     }
                 }
             }

@@ -170,9 +170,26 @@ impl RowWindows {
     }
 }
 
-/// `a . b`.
+/// `a . b` (over the shorter of the two), summed in four interleaved partial sums: a
+/// single running sum is one chain of dependent additions the compiler may not reorder, and
+/// the band solves spend most of their time in these products.
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4
+        .remainder()
+        .iter()
+        .zip(b4.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut sums = [0.0; 4];
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
+            sums[k] += x[k] * y[k];
+        }
+    }
+    (sums[0] + sums[2]) + (sums[1] + sums[3]) + tail
 }
 
 /// A symmetric `n x n` matrix with `bandwidth` sub-diagonals (lower band stored by columns).
@@ -250,21 +267,15 @@ impl SymmetricBand {
 
     /// `out += scale * self * x`.
     pub fn mul_vec_add(&self, x: &[f64], scale: f64, out: &mut [f64]) {
-        let b = self.bandwidth;
-        for j in 0..self.n {
-            let column = &self.data[j * (b + 1)..(j + 1) * (b + 1)];
+        let (n, b) = (self.n, self.bandwidth);
+        for j in 0..n {
+            let len = b.min(n - 1 - j);
+            let column = &self.data[j * (b + 1)..j * (b + 1) + len + 1];
             let xj = scale * x[j];
-            out[j] += column[0] * xj;
-            let mut below = 0.0;
-            for (d, &v) in column.iter().enumerate().skip(1) {
-                let i = j + d;
-                if i >= self.n {
-                    break;
-                }
-                out[i] += v * xj;
-                below += v * x[i];
+            for (o, &v) in out[j + 1..=j + len].iter_mut().zip(&column[1..]) {
+                *o += v * xj;
             }
-            out[j] += scale * below;
+            out[j] += column[0] * xj + scale * dot(&column[1..], &x[j + 1..=j + len]);
         }
     }
 
@@ -316,26 +327,32 @@ impl BandCholesky {
         let (n, b) = (l.n, l.bandwidth);
         let stride = b + 1;
         self.ok = true;
+        // Right-looking: column j is finished, then its outer product leaves the trailing
+        // columns it reaches (each update a contiguous run of a column).
         for j in 0..n {
-            // L_jj = sqrt(a_jj - sum_k L_jk^2), k in max(0, j - b)..j.
-            let mut d = l.data[j * stride] + shift;
-            for k in j.saturating_sub(b)..j {
-                let v = l.data[k * stride + (j - k)];
-                d -= v * v;
-            }
+            let d = l.data[j * stride] + shift;
             if !(d > 0.0 && d.is_finite()) {
                 self.ok = false;
                 return false;
             }
             let d = d.sqrt();
-            l.data[j * stride] = d;
-            for i in j + 1..(j + b + 1).min(n) {
-                // L_ij = (a_ij - sum_k L_ik L_jk) / L_jj, k in max(0, i - b)..j.
-                let mut s = l.data[j * stride + (i - j)];
-                for k in i.saturating_sub(b)..j {
-                    s -= l.data[k * stride + (i - k)] * l.data[k * stride + (j - k)];
+            let len = b.min(n - 1 - j);
+            let (head, tail) = l.data.split_at_mut((j + 1) * stride);
+            let column = &mut head[j * stride..j * stride + len + 1];
+            column[0] = d;
+            for v in &mut column[1..] {
+                *v /= d;
+            }
+            // A_ci -= L_cj L_ij for columns c = j + 1 ..= j + len, rows i = c ..= j + len.
+            for c in 1..=len {
+                let lcj = column[c];
+                if lcj == 0.0 {
+                    continue;
                 }
-                l.data[j * stride + (i - j)] = s / d;
+                let target = &mut tail[(c - 1) * stride..(c - 1) * stride + len - c + 1];
+                for (t, &lij) in target.iter_mut().zip(&column[c..]) {
+                    *t -= lcj * lij;
+                }
             }
         }
         true
@@ -396,6 +413,9 @@ pub struct BandLu {
     /// The multipliers of column `k`, rows `k + 1 ..= k + kl`.
     multipliers: Vec<f64>,
     pivots: Vec<usize>,
+    /// The last column of each row that may be nonzero: found when the factorization starts,
+    /// grown by the fill.
+    extent: Vec<usize>,
     ok: bool,
 }
 
@@ -406,12 +426,25 @@ impl BandLu {
         self.kl = kl.min(n.saturating_sub(1));
         self.ku = ku.min(n.saturating_sub(1));
         let width = self.width();
-        self.data.clear();
-        self.data.resize(n * width, 0.0);
-        self.multipliers.clear();
+        if self.data.len() == n * width {
+            // Only the columns of the matrix: a small dense system keeps most of its rows'
+            // room for pivoting's fill outside them, and `factor` never reads there.
+            for i in 0..n {
+                let (first, last) = (
+                    i.saturating_sub(self.kl),
+                    (i + self.ku + self.kl).min(n - 1),
+                );
+                let start = self.at(i, first);
+                self.data[start..=start + (last - first)].fill(0.0);
+            }
+        } else {
+            self.data.clear();
+            self.data.resize(n * width, 0.0);
+        }
+        // (The multipliers and pivots are all written by `factor` before they are read.)
         self.multipliers.resize(n * self.kl, 0.0);
-        self.pivots.clear();
         self.pivots.resize(n, 0);
+        self.extent.resize(n, 0);
         self.ok = false;
     }
 
@@ -428,6 +461,7 @@ impl BandLu {
         self.multipliers
             .reserve((n * kl).saturating_sub(self.multipliers.len()));
         self.pivots.reserve(n.saturating_sub(self.pivots.len()));
+        self.extent.reserve(n.saturating_sub(self.extent.len()));
     }
 
     fn at(&self, i: usize, j: usize) -> usize {
@@ -448,13 +482,44 @@ impl BandLu {
         self.data[k] += value;
     }
 
+    /// Adds `scale * values` to row `i` from column `first` on, inside the band.
+    ///
+    /// # Panics
+    /// In debug builds, outside the band.
+    pub fn add_to_row(&mut self, i: usize, first: usize, scale: f64, values: &[f64]) {
+        if values.is_empty() {
+            return;
+        }
+        debug_assert!(
+            first + self.kl >= i && first + values.len() - 1 <= i + self.ku,
+            "row {i}, columns {first}.. outside the band"
+        );
+        let start = self.at(i, first);
+        for (d, v) in self.data[start..start + values.len()]
+            .iter_mut()
+            .zip(values)
+        {
+            *d += scale * v;
+        }
+    }
+
     /// Factors in place; `false` on an exactly zero pivot or a non-finite value.
+    ///
+    /// Each elimination touches row `k`'s columns up to its last nonzero one (its extent,
+    /// grown by the fill), not the whole room the band keeps for pivoting's fill: rows of a
+    /// KKT system end at different columns and rarely need a swap (a sixth less time for
+    /// the lifted vision frame at N = 100: `docs/performance.md`).
     pub fn factor(&mut self) -> bool {
-        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        let (n, kl) = (self.n, self.kl);
+        let width = self.width();
         self.ok = false;
+        for i in 0..n {
+            let last = (i + self.ku).min(n - 1);
+            let row = &self.data[self.at(i, i)..=self.at(i, last)];
+            self.extent[i] = i + row.iter().rposition(|&v| v != 0.0).unwrap_or(0);
+        }
         for k in 0..n {
             let last_row = (k + kl).min(n - 1);
-            let last_col = (k + ku + kl).min(n - 1);
             let mut pivot = k;
             let mut best = self.data[self.at(k, k)].abs();
             for i in k + 1..=last_row {
@@ -469,26 +534,32 @@ impl BandLu {
                 return false;
             }
             if pivot != k {
-                // Columns k..=last_col of rows k and pivot (> k), as two disjoint slices.
-                let count = last_col - k + 1;
+                // Columns k..=extent of rows k and pivot (> k), as two disjoint slices.
+                let last = self.extent[k].max(self.extent[pivot]);
+                let count = last - k + 1;
                 let (a, b) = (self.at(k, k), self.at(pivot, k));
                 let (head, tail) = self.data.split_at_mut(b);
                 head[a..a + count].swap_with_slice(&mut tail[..count]);
+                self.extent.swap(k, pivot);
             }
-            let diagonal = self.data[self.at(k, k)];
-            let width = self.width();
+            // (One division per column, as LAPACK's getf2 does: the pivot is the largest of
+            // its column, far from underflow.)
+            let inverse = 1.0 / self.data[self.at(k, k)];
+            let last_col = self.extent[k];
             let count = last_col - k;
+            let row_k = self.at(k, k) + 1;
             for i in k + 1..=last_row {
-                let m = self.data[self.at(i, k)] / diagonal;
+                let m = self.data[self.at(i, k)] * inverse;
                 self.multipliers[k * kl + (i - k - 1)] = m;
                 if m == 0.0 {
                     continue;
                 }
+                self.extent[i] = self.extent[i].max(last_col);
                 // Row k's columns k+1..=last_col and row i's, as two disjoint slices.
-                let (row_k, row_i) = (self.at(k, k + 1), self.at(i, k + 1));
+                let row_i = self.at(i, k + 1) - i * width;
                 let (head, tail) = self.data.split_at_mut(i * width);
                 let source = &head[row_k..row_k + count];
-                let target = &mut tail[row_i - i * width..row_i - i * width + count];
+                let target = &mut tail[row_i..row_i + count];
                 for (t, s) in target.iter_mut().zip(source) {
                     *t -= m * s;
                 }
@@ -504,7 +575,7 @@ impl BandLu {
     /// If the last factorization failed.
     pub fn solve_in_place(&self, rhs: &mut [f64]) {
         assert!(self.ok, "solve with a failed LU factorization");
-        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        let (n, kl) = (self.n, self.kl);
         for k in 0..n {
             rhs.swap(k, self.pivots[k]);
             let b = rhs[k];
@@ -515,7 +586,7 @@ impl BandLu {
             }
         }
         for k in (0..n).rev() {
-            let last = (k + ku + kl).min(n - 1);
+            let last = self.extent[k];
             let row = &self.data[self.at(k, k)..=self.at(k, last)];
             let s = rhs[k] - dot(&row[1..], &rhs[k + 1..=last]);
             rhs[k] = s / row[0];
@@ -634,5 +705,44 @@ mod tests {
         singular.reset(2, 1, 1);
         singular.add(0, 1, 1.0);
         assert!(!singular.factor());
+    }
+
+    /// Rows ending at random columns (their extents), zero diagonals that force swaps of
+    /// short rows with long ones, and one factorization object reused for the next matrix
+    /// (its reset clears only the matrix's own columns), banded and dense.
+    #[test]
+    fn band_lu_reused_on_rows_of_every_length() {
+        let mut lu = BandLu::default();
+        for (n, kl, ku, seed) in [
+            (30, 5, 5, 7),
+            (30, 5, 5, 8),
+            (12, 11, 11, 9),
+            (12, 11, 11, 10),
+        ] {
+            let mut r = rng(seed);
+            lu.reset(n, kl, ku);
+            let mut dense = DMatrix::zeros(n, n);
+            for i in 0..n {
+                let last = r.gen_range(i..=(i + ku).min(n - 1));
+                for j in i.saturating_sub(kl)..=last {
+                    let v = if i == j && i % 3 == 0 {
+                        0.0
+                    } else {
+                        r.gen_range(-1.0..1.0)
+                    };
+                    lu.add(i, j, v);
+                    dense[(i, j)] = v;
+                }
+            }
+            if dense.clone().lu().determinant().abs() < 1e-8 {
+                continue;
+            }
+            assert!(lu.factor(), "n={n} seed={seed}");
+            let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+            let mut x = rhs.clone();
+            lu.solve_in_place(&mut x);
+            let residual = &dense * DVector::from_column_slice(&x) - DVector::from_vec(rhs);
+            assert!(residual.amax() < 1e-10, "n={n} seed={seed}: {residual}");
+        }
     }
 }
