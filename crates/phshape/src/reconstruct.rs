@@ -440,6 +440,7 @@ fn fit(
     };
     // A warm start replaces the tangent-only stage.
     let warm = previous.and_then(|p| warm_start(layout, p, unit_mm));
+    let warm_started = warm.is_some();
     let tangent_source = if warm.is_some() {
         None
     } else if has_tangents {
@@ -509,7 +510,10 @@ fn fit(
         full,
         estimator,
         &smooth_start,
-        &solver_options,
+        &SolverOptions {
+            warm_start: warm_started,
+            ..solver_options.clone()
+        },
     );
     iterations += stage.report.iterations;
     history.extend_from_slice(&stage.history);

@@ -82,6 +82,7 @@ impl Tracker {
             problem,
             options: SolverOptions {
                 shape_tolerance: options.shape_tolerance_mm / unit_mm,
+                warm_start: true,
                 ..options.solver.clone()
             },
             x,

@@ -119,6 +119,12 @@ impl LiftedProblem {
         problem
     }
 
+    /// Where each coefficient sits in `y`.
+    #[cfg(test)]
+    pub(crate) fn coefficient_indices(&self) -> &[usize] {
+        &self.to_y
+    }
+
     /// The coefficient unknowns of `y` into `x`.
     pub fn coefficients(&self, y: &[f64], x: &mut [f64]) {
         for (xi, &i) in x.iter_mut().zip(&self.to_y) {
@@ -375,6 +381,25 @@ impl Problem for LiftedProblem {
         for (&v, &i) in s.retracted.iter().zip(&self.to_y) {
             out[i] = v;
         }
+    }
+
+    /// The coefficient problem's term, on the coefficient blocks (the positions move on a
+    /// straight line).
+    fn add_retraction_curvature(
+        &self,
+        y: &[f64],
+        lagrangian_gradient: &[f64],
+        hessian: &mut Hessian,
+    ) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.coefficients(lagrangian_gradient, &mut s.step);
+        let mut sink = Mapped {
+            band: &mut hessian.band,
+            to_y: &self.to_y,
+        };
+        self.inner
+            .add_retraction_curvature_to(&s.x, &s.step, &mut sink);
     }
 
     /// The coefficient problem's measure (the knots), on the step's coefficient part.

@@ -102,6 +102,17 @@ pub trait Problem {
             *o = x + d;
         }
     }
+    /// Adds to `hessian` the second-order term that [`Problem::retract`]'s curve adds to the
+    /// Lagrangian, given its gradient `G` at `x`: for `R(x, d) = x + d + e(d)` with
+    /// `e = O(|d|^2)`, `L(R(x, d)) = L(x + d) + G . e(d) + O(|d|^3)`, the term `G . e(d)`
+    /// as a quadratic form in `d` (a Riemannian Hessian). Default: none (`R = x + d`).
+    fn add_retraction_curvature(
+        &self,
+        _x: &[f64],
+        _lagrangian_gradient: &[f64],
+        _hessian: &mut Hessian,
+    ) {
+    }
     /// Whether, where the Hessian has negative curvature on the constraints' null space, the
     /// Newton step of `W + delta I` is tried before Steihaug's method (default: no; see
     /// [`solve`](crate::solver::solve)). A problem whose solution branch the path decides
@@ -130,6 +141,11 @@ pub struct SolverOptions {
     /// problems whose unknowns can still travel far along directions the solution barely
     /// depends on. `0` (the default) keeps only the KKT test.
     pub shape_tolerance: f64,
+    /// `x0` is the solution of a nearby problem (the previous frame's): its first gradient
+    /// comes from the change of the data, and the first model leaves out
+    /// [`Problem::add_retraction_curvature`] (with it, warm N = 3 fusion frames took 7
+    /// iterations instead of 4-5). Set by `Tracker` and `reconstruct_from`.
+    pub warm_start: bool,
 }
 
 /// One iteration of a solve, kept when [`SolverOptions::record_history`] is set.
@@ -164,6 +180,7 @@ impl Default for SolverOptions {
             record_history: false,
             restore_first: false,
             shape_tolerance: 0.0,
+            warm_start: false,
         }
     }
 }

@@ -91,6 +91,8 @@ impl Vectors {
 pub struct SolverWorkspace {
     x: Vec<f64>,
     multipliers: Vec<f64>,
+    /// `grad f + [J; G]^T y` at `x` for the least-squares multipliers `y`.
+    lagrangian_gradient: Vec<f64>,
     gradient: Vec<f64>,
     constraints: Vec<f64>,
     jacobian: RowWindows,
@@ -171,6 +173,7 @@ impl SolverWorkspace {
         Self {
             x: vec![0.0; n],
             multipliers: vec![0.0; m],
+            lagrangian_gradient: vec![0.0; n],
             gradient: vec![0.0; n],
             constraints: vec![0.0; m],
             jacobian,
@@ -569,6 +572,7 @@ fn evaluate<P: Problem>(
         ws.multipliers.copy_from_slice(&ws.row_values[..m]);
         ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
     }
+    ws.lagrangian_gradient.copy_from_slice(stationarity);
     (f, max_abs(&ws.constraints), max_abs(stationarity))
 }
 
@@ -766,6 +770,11 @@ pub fn solve<P: Problem>(
 
         if fresh {
             problem.lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
+            // From a nearby problem's solution the first gradient is the change of the data,
+            // not a position on the retraction's curve: that model leaves the term out.
+            if !(options.warm_start && iteration == restoration_steps) {
+                problem.add_retraction_curvature(&ws.x, &ws.lagrangian_gradient, &mut ws.hessian);
+            }
         }
         normal_step(ws, NORMAL_SHARE * radius);
         {
