@@ -54,6 +54,14 @@ const NEGLIGIBLE_DECREASE: f64 = 1e-14;
 /// Iterations without a 0.1 % drop of the violation, at a stationary point of the violation,
 /// before an infeasibility verdict.
 const STALL_ITERATIONS: usize = 12;
+/// A step to the boundary with a ratio of actual to predicted merit reduction above this
+/// doubles the radius ...
+const GROWTH_RATIO: f64 = 0.75;
+/// ... or above this one, for problems that take the faster steps
+/// ([`Problem::shifted_newton`]): noisy vision frames at N = 100 otherwise crawled along
+/// the prior's valley at ratios of 0.6-0.72 with a fixed radius for a hundred iterations
+/// (46.5 -> 31.3 iterations per frame on average).
+const EAGER_GROWTH_RATIO: f64 = 0.5;
 
 /// Vectors of one length, for the steps.
 #[derive(Debug)]
@@ -110,9 +118,10 @@ pub struct SolverWorkspace {
     kkt_factored: bool,
     /// The shift `delta` of the factored KKT system's `W + delta I` (0: `W` itself).
     kkt_shift: f64,
-    /// Whether this solve's problem takes shifted Newton steps ([`Problem::shifted_newton`]),
-    /// read when the solve starts (a workspace may serve several problems of one shape).
-    shift_allowed: bool,
+    /// Whether this solve's problem takes the faster steps ([`Problem::shifted_newton`]:
+    /// shifted Newton steps, eager radius growth), read when the solve starts (a workspace
+    /// may serve several problems of one shape).
+    fast_steps: bool,
     /// Shifted Newton steps in a row that were short ([`SHIFTED_MIN_SHARE`]).
     short_shifted: usize,
     /// Whether the last tangential step was the full Newton step (inside the radius).
@@ -186,7 +195,7 @@ impl SolverWorkspace {
             kkt,
             kkt_factored: false,
             kkt_shift: 0.0,
-            shift_allowed: false,
+            fast_steps: false,
             short_shifted: 0,
             newton_full: false,
             trial_x: vec![0.0; n],
@@ -397,7 +406,7 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
         } else {
             10.0 * ws.kkt_shift
         };
-        if !ws.shift_allowed || shift.is_nan() || shift > SHIFT_END * scale {
+        if !ws.fast_steps || shift.is_nan() || shift > SHIFT_END * scale {
             return false;
         }
         let n = ws.hessian.dim();
@@ -679,7 +688,7 @@ pub fn solve<P: Problem>(
     ws.x.copy_from_slice(x0);
     ws.history.clear();
     ws.short_shifted = 0;
-    ws.shift_allowed = problem.shifted_newton();
+    ws.fast_steps = problem.shifted_newton();
     ws.multipliers.fill(0.0);
     let restoration_steps = if options.restore_first && m > 0 {
         restore_feasibility(
@@ -872,7 +881,12 @@ pub fn solve<P: Problem>(
         }
         let accepted = ratio >= ACCEPT_RATIO;
         let step_norm = norm(&vec.d);
-        if ratio > 0.75 && step_norm >= 0.8 * radius {
+        let grow_at = if ws.fast_steps {
+            EAGER_GROWTH_RATIO
+        } else {
+            GROWTH_RATIO
+        };
+        if ratio > grow_at && step_norm >= 0.8 * radius {
             radius *= 2.0;
         } else if ratio < 0.25 {
             radius = 0.25 * step_norm.min(radius);
