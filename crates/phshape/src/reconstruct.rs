@@ -71,9 +71,9 @@ pub struct ReconstructOptions {
     /// Stop as converged once a full Newton step moves no knot by more than this, mm
     /// ([`SolverOptions::shape_tolerance`]); `0` (the default) iterates to the KKT
     /// tolerances. With noisy sensors the coefficients keep travelling along directions the
-    /// shape hardly depends on (the prior's parametrization of the curve), and most of a
-    /// tracked frame's iterations move the knots by hundredths of a millimetre: 0.01 mm
-    /// saves a quarter to a third of them at N = 25-100, the knots within 0.1 mm of the
+    /// shape hardly depends on (the prior's parametrization of the curve), and the last
+    /// iterations of a tracked frame move the knots by hundredths of a millimetre: 0.01 mm
+    /// saves a tenth to a fifth of them at N = 25-100, the knots within 0.05 mm of the
     /// converged ones (`docs/performance.md`). Applies to the estimate's solves, not to the
     /// refits of the sensor tests.
     pub shape_tolerance_mm: f64,

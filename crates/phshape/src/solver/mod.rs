@@ -114,7 +114,7 @@ pub trait Problem {
     ) {
     }
     /// Whether the solver takes its faster steps (default: no; see
-    /// [`solve`](crate::solver::solve)): where the Hessian has negative curvature on the
+    /// [`solve`]): where the Hessian has negative curvature on the
     /// constraints' null space, the Newton step of `W + delta I` before Steihaug's method;
     /// and the trust radius doubled from a ratio of 0.5 instead of 0.75. A problem whose
     /// solution branch the path decides may prefer the default.
