@@ -62,6 +62,9 @@ const GROWTH_RATIO: f64 = 0.75;
 /// the prior's valley at ratios of 0.6-0.72 with a fixed radius for a hundred iterations
 /// (46.5 -> 31.3 iterations per frame on average).
 const EAGER_GROWTH_RATIO: f64 = 0.5;
+/// Second-order corrections tried on a rejected step, for problems that take the faster
+/// steps (one for the others).
+const SOC_STEPS: usize = 3;
 
 /// Vectors of one length, for the steps.
 #[derive(Debug)]
@@ -857,26 +860,43 @@ pub fn solve<P: Problem>(
         };
         let mut corrected = false;
         if ratio < ACCEPT_RATIO && m > 0 && trial_merit.is_finite() {
-            // Second-order correction: back onto the constraints along the range of J^T.
-            let correction = &mut vec.spare;
-            ws.normal.min_norm_correction(
-                &ws.rows,
-                &ws.trial_constraints,
-                correction,
-                &mut ws.row_scratch,
-            );
-            for (c, t) in correction.iter_mut().zip(&ws.trial_x) {
-                *c += t;
-            }
-            let (soc_f, soc_merit) =
-                merit_at(problem, penalty, correction, &mut ws.correction_constraints);
-            if soc_merit.is_finite() && ratio_of(soc_merit) >= ACCEPT_RATIO {
-                ws.trial_x.copy_from_slice(correction);
-                ws.trial_constraints
-                    .copy_from_slice(&ws.correction_constraints);
-                trial_f = soc_f;
-                ratio = ratio_of(soc_merit);
-                corrected = true;
+            // Second-order correction: back onto the constraints along the range of J^T,
+            // repeated (with the same factorization) while the violation keeps halving.
+            let corrections = if ws.fast_steps { SOC_STEPS } else { 1 };
+            let point = &mut vec.spare;
+            point.copy_from_slice(&ws.trial_x);
+            ws.correction_constraints
+                .copy_from_slice(&ws.trial_constraints);
+            let mut violation_at = norm(&ws.correction_constraints);
+            for _ in 0..corrections {
+                ws.normal.min_norm_correction(
+                    &ws.rows,
+                    &ws.correction_constraints,
+                    &mut vec.residual,
+                    &mut ws.row_scratch,
+                );
+                for (p, c) in point.iter_mut().zip(&vec.residual) {
+                    *p += c;
+                }
+                let (soc_f, soc_merit) =
+                    merit_at(problem, penalty, point, &mut ws.correction_constraints);
+                if !soc_merit.is_finite() {
+                    break;
+                }
+                if ratio_of(soc_merit) >= ACCEPT_RATIO {
+                    ws.trial_x.copy_from_slice(point);
+                    ws.trial_constraints
+                        .copy_from_slice(&ws.correction_constraints);
+                    trial_f = soc_f;
+                    ratio = ratio_of(soc_merit);
+                    corrected = true;
+                    break;
+                }
+                let now = norm(&ws.correction_constraints);
+                if now > 0.5 * violation_at {
+                    break;
+                }
+                violation_at = now;
             }
         }
         let accepted = ratio >= ACCEPT_RATIO;
