@@ -63,7 +63,7 @@ const GROWTH_RATIO: f64 = 0.75;
 /// (46.5 -> 31.3 iterations per frame on average).
 const EAGER_GROWTH_RATIO: f64 = 0.5;
 /// Second-order corrections tried on a rejected step, for problems that take the faster
-/// steps (one for the others).
+/// steps (one for the others, and for an accepted step with a poor ratio).
 const SOC_STEPS: usize = 3;
 
 /// Vectors of one length, for the steps.
@@ -859,10 +859,18 @@ pub fn solve<P: Problem>(
             -1.0
         };
         let mut corrected = false;
-        if ratio < ACCEPT_RATIO && m > 0 && trial_merit.is_finite() {
-            // Second-order correction: back onto the constraints along the range of J^T,
-            // repeated (with the same factorization) while the violation keeps halving.
-            let corrections = if ws.fast_steps { SOC_STEPS } else { 1 };
+        // A second-order correction, back onto the constraints along the range of J^T, for a
+        // rejected step, or (problems that take the faster steps) one too poor to grow the
+        // radius: the constraints' curvature is what the linear model misses. Kept if it
+        // improves the ratio; a rejected step's is repeated (with the same factorization)
+        // while the violation keeps halving.
+        let poor = ws.fast_steps && ratio < EAGER_GROWTH_RATIO;
+        if (ratio < ACCEPT_RATIO || poor) && m > 0 && trial_merit.is_finite() {
+            let corrections = if ws.fast_steps && ratio < ACCEPT_RATIO {
+                SOC_STEPS
+            } else {
+                1
+            };
             let point = &mut vec.spare;
             point.copy_from_slice(&ws.trial_x);
             ws.correction_constraints
@@ -883,7 +891,7 @@ pub fn solve<P: Problem>(
                 if !soc_merit.is_finite() {
                     break;
                 }
-                if ratio_of(soc_merit) >= ACCEPT_RATIO {
+                if ratio_of(soc_merit) >= ACCEPT_RATIO.max(ratio) {
                     ws.trial_x.copy_from_slice(point);
                     ws.trial_constraints
                         .copy_from_slice(&ws.correction_constraints);
