@@ -145,7 +145,8 @@ pub struct SolverOptions {
     /// `x0` is the solution of a nearby problem (the previous frame's): its first gradient
     /// comes from the change of the data, and the first model leaves out
     /// [`Problem::add_retraction_curvature`] (with it, warm N = 3 fusion frames took 7
-    /// iterations instead of 4-5). Set by `Tracker` and `reconstruct_from`.
+    /// iterations instead of 4-5); and the trust radius starts at most where the last solve
+    /// of the same workspace ended. Set by `Tracker` and `reconstruct_from`.
     pub warm_start: bool,
 }
 

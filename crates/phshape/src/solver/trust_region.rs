@@ -129,6 +129,8 @@ pub struct SolverWorkspace {
     short_shifted: usize,
     /// Whether the last tangential step was the full Newton step (inside the radius).
     newton_full: bool,
+    /// The trust radius of the last solve's final iteration (0 before any solve).
+    last_radius: f64,
     trial_x: Vec<f64>,
     trial_constraints: Vec<f64>,
     correction_constraints: Vec<f64>,
@@ -201,6 +203,7 @@ impl SolverWorkspace {
             fast_steps: false,
             short_shifted: 0,
             newton_full: false,
+            last_radius: 0.0,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
             correction_constraints: vec![0.0; m],
@@ -705,6 +708,11 @@ pub fn solve<P: Problem>(
     };
 
     let mut radius = 1.0 + max_abs(&ws.x);
+    if options.warm_start && ws.last_radius > 0.0 {
+        // The previous frame's steps were alike: start where its solve ended (noisy vision
+        // frames at N = 100 otherwise spent two rejected steps on the first radius).
+        radius = radius.min(ws.last_radius);
+    }
     let mut penalty = 1.0f64;
     let mut best_violation = f64::INFINITY;
     let mut best_violation_iteration = restoration_steps;
@@ -724,6 +732,7 @@ pub fn solve<P: Problem>(
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
     let mut settled_converged = false;
     for iteration in restoration_steps..=options.max_iterations {
+        ws.last_radius = radius;
         report.iterations = iteration;
         report.objective = f;
         report.max_constraint_violation = violation;
