@@ -866,8 +866,8 @@ impl ReconstructionProblem {
     /// so the Lagrangian along the retraction gains `-theta^2 (G . v) / 2`: the rank-one term
     /// `-(G . v) / |v|^4 psi psi^T` on each pair's block, `G` the Lagrangian's gradient. It
     /// vanishes at a KKT point; away from one it is what the straight-line model misses
-    /// along the phases, and with it noisy tracked frames at N = 100 took 13 (IMU), 34
-    /// (vision) and 19 (fusion) iterations instead of 22, 48 and 28.
+    /// along the phases (with it, noisy tracked frames at N = 100 took 30-45 % fewer
+    /// iterations: `docs/performance.md`).
     pub(crate) fn add_retraction_curvature_to(
         &self,
         x: &[f64],

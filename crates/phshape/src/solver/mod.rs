@@ -113,11 +113,11 @@ pub trait Problem {
         _hessian: &mut Hessian,
     ) {
     }
-    /// Whether the solver takes its faster steps (default: no; see
-    /// [`solve`]): where the Hessian has negative curvature on the
-    /// constraints' null space, the Newton step of `W + delta I` before Steihaug's method;
-    /// and the trust radius doubled from a ratio of 0.5 instead of 0.75. A problem whose
-    /// solution branch the path decides may prefer the default.
+    /// Whether the solver takes its faster steps (default: no; see [`solve`]): where the
+    /// Hessian has negative curvature on the constraints' null space, the Newton step of
+    /// `W + delta I` before Steihaug's method; the trust radius doubled from a ratio of 0.5
+    /// instead of 0.75; second-order corrections repeated on rejected steps and tried on
+    /// poor ones. A problem whose solution branch the path decides may prefer the default.
     fn shifted_newton(&self) -> bool {
         false
     }

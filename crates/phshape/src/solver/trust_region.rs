@@ -16,12 +16,16 @@
 //!   step; a shifted step along negative curvature goes to the boundary.
 //!
 //! The trial point is the problem's retraction of `x + d` ([`Problem::retract`]; by default
-//! `x + d` itself).
+//! `x + d` itself), and the model's Hessian carries the retraction's own second-order term
+//! ([`Problem::add_retraction_curvature`]).
 //!
 //! The step is judged on the merit `f + nu |c|_2` by the ratio of actual to predicted
 //! reduction, with a second-order correction against the Maratos effect; multipliers are the
-//! least-squares ones at each iterate. With the radius inactive the step is the Newton-KKT
-//! step, so convergence is quadratic near a regular solution.
+//! least-squares ones at each iterate. The problems that take the faster steps also repeat
+//! the correction on a rejected step (while the violation halves), try it on an accepted
+//! step whose ratio is too poor to grow the radius, and grow the radius from a ratio of 0.5.
+//! With the radius inactive the step is the Newton-KKT step, so convergence is quadratic
+//! near a regular solution.
 //!
 //! Every product and solve goes through [`super::kkt`]: `O(N)` work per iteration for a chain
 //! of `N` segments, and no heap allocation once the [`SolverWorkspace`] exists.
