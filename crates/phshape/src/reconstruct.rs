@@ -73,7 +73,7 @@ pub struct ReconstructOptions {
     /// tolerances. With noisy sensors the coefficients keep travelling along directions the
     /// shape hardly depends on (the prior's parametrization of the curve), and the last
     /// iterations of a tracked frame move the knots by hundredths of a millimetre: 0.01 mm
-    /// saves a tenth to a fifth of them at N = 25-100, the knots within 0.05 mm of the
+    /// saves 16-19 % of them at N = 25-100, the knots within 0.02 mm of the
     /// converged ones (`docs/performance.md`). Applies to the estimate's solves, not to the
     /// refits of the sensor tests.
     pub shape_tolerance_mm: f64,

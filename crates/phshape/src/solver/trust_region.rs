@@ -581,7 +581,7 @@ fn evaluate<P: Problem>(
         None => ws.rows.copy_rows_from(&ws.gauge_rows, m),
     }
     ws.normal.factor(&ws.rows, usize::from(ws.orbit.is_some()));
-    let stationarity = &mut ws.vectors.spare;
+    let stationarity = &mut ws.lagrangian_gradient;
     stationarity.copy_from_slice(&ws.gradient);
     if ws
         .normal
@@ -591,7 +591,6 @@ fn evaluate<P: Problem>(
         ws.multipliers.copy_from_slice(&ws.row_values[..m]);
         ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
     }
-    ws.lagrangian_gradient.copy_from_slice(stationarity);
     (f, max_abs(&ws.constraints), max_abs(stationarity))
 }
 
