@@ -282,6 +282,9 @@ struct Markers {
     knots: Vec<usize>,
     /// Their positions relative to the anchor, scaled.
     targets: Vec<[f64; 3]>,
+    /// The targets before the last [`Markers::retarget`] (the targets themselves until
+    /// then): the data a tracker's warm start solved ([`MarkerCurvature::Previous`]).
+    previous_targets: Vec<[f64; 3]>,
     active: Vec<bool>,
     /// `(unit / sigma)^2`, every coordinate.
     weight: f64,
@@ -294,6 +297,20 @@ struct Markers {
     scratch: RefCell<Vec<f64>>,
 }
 
+/// Which residuals weigh the links' curvature `s_l hess g_l` in the markers' Hessian.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum MarkerCurvature {
+    /// None: the Gauss-Newton Hessian.
+    None,
+    /// The residuals at `x`: the exact Hessian.
+    Current,
+    /// The residuals at `x` against the previous targets
+    /// ([`Problem::warm_lagrangian_hessian`]). At the previous frame's solution they are
+    /// the misfit that solution left, a guess of the new solution's; the current residuals
+    /// there add the whole change of the markers, most of which the new solution follows.
+    Previous,
+}
+
 impl Markers {
     fn new(layout: Layout, knots: Vec<usize>, targets: Vec<[f64; 3]>, weight: f64) -> Self {
         let axes = match layout.mode {
@@ -304,6 +321,7 @@ impl Markers {
             layout,
             active: vec![true; knots.len()],
             knots,
+            previous_targets: targets.clone(),
             targets,
             weight,
             axes,
@@ -333,8 +351,10 @@ impl Markers {
         self.scratch.borrow_mut().resize(self.links.len() * 3, 0.0);
     }
 
-    /// The positions of `frame`'s markers (the same seen knots) as the targets.
+    /// The positions of `frame`'s markers (the same seen knots) as the targets; the current
+    /// ones become the previous targets.
     fn retarget(&mut self, frame: &Measurements, unit_mm: f64) {
+        self.previous_targets.copy_from_slice(&self.targets);
         let anchor = frame.base_position_mm();
         for (target, &k) in self.targets.iter_mut().zip(&self.knots) {
             let t = (frame.position_mm(k).expect("same markers") - anchor) / unit_mm;
@@ -349,13 +369,18 @@ impl Markers {
 
     /// The residuals at `x` into `r` (row `axes * l + a`); returns `sum |r|^2`.
     fn residuals(&self, x: &[f64], r: &mut [f64]) -> f64 {
+        self.residuals_against(&self.targets, x, r)
+    }
+
+    /// [`Self::residuals`] against `targets` (the current or the previous ones).
+    fn residuals_against(&self, targets: &[[f64; 3]], x: &[f64], r: &mut [f64]) -> f64 {
         let a = self.axes;
         let mut position = [0.0; 3];
         let mut total = 0.0;
         for (l, (j, forms)) in self.links.iter().enumerate() {
             for axis in 0..a {
                 position[axis] += forms[axis].value(x);
-                let residual = position[axis] - self.targets[*j][axis];
+                let residual = position[axis] - targets[*j][axis];
                 r[a * l + axis] = residual;
                 total += residual * residual;
             }
@@ -366,7 +391,12 @@ impl Markers {
     /// The weighted suffix sums `s_l = w sum_{j >= l} r_j` at `x` into `r`: the scale of each
     /// link's gradient in the objective's gradient.
     fn suffix_sums(&self, x: &[f64], r: &mut [f64]) {
-        self.residuals(x, r);
+        self.suffix_sums_against(&self.targets, x, r);
+    }
+
+    /// [`Self::suffix_sums`] against `targets`.
+    fn suffix_sums_against(&self, targets: &[[f64; 3]], x: &[f64], r: &mut [f64]) {
+        self.residuals_against(targets, x, r);
         let a = self.axes;
         let rows = self.num_rows();
         for i in (0..rows).rev() {
@@ -393,13 +423,18 @@ impl Markers {
         }
     }
 
-    /// The chain's rows (the link gradients) and weights into `hessian.chain`, and, when
-    /// `curvature` (the exact Hessian; the Gauss-Newton one leaves it out), the links'
-    /// curvature `sum_l s_l hess g_l` into the band.
-    fn add_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
-        if curvature {
+    /// The chain's rows (the link gradients) and weights into `hessian.chain`, and the
+    /// links' curvature `sum_l s_l hess g_l` into the band, `s` the weighted suffix sums of
+    /// the residuals `curvature` names.
+    fn add_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: MarkerCurvature) {
+        let targets = match curvature {
+            MarkerCurvature::None => None,
+            MarkerCurvature::Current => Some(&self.targets),
+            MarkerCurvature::Previous => Some(&self.previous_targets),
+        };
+        if let Some(targets) = targets {
             let mut s = self.scratch.borrow_mut();
-            self.suffix_sums(x, &mut s);
+            self.suffix_sums_against(targets, x, &mut s);
             for (l, (_, forms)) in self.links.iter().enumerate() {
                 for axis in 0..self.axes {
                     forms[axis].add_hessian(s[self.axes * l + axis], &mut hessian.band);
@@ -767,7 +802,12 @@ impl ReconstructionProblem {
     /// `curvature`; and the markers' chain.
     fn add_objective_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
         self.add_local_objective_hessian(x, &mut hessian.band, curvature);
-        self.markers.add_hessian(x, hessian, curvature);
+        let markers = if curvature {
+            MarkerCurvature::Current
+        } else {
+            MarkerCurvature::None
+        };
+        self.markers.add_hessian(x, hessian, markers);
     }
 
     /// The objective's Hessian without the markers into `sink`: the prior and the active
@@ -983,7 +1023,21 @@ impl Problem for ReconstructionProblem {
     fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
         hessian.clear();
         self.add_local_lagrangian_hessian(x, multipliers, &mut hessian.band);
-        self.markers.add_hessian(x, hessian, true);
+        self.markers
+            .add_hessian(x, hessian, MarkerCurvature::Current);
+    }
+
+    /// The markers' curvature weighed by the residuals against the previous targets
+    /// ([`MarkerCurvature::Previous`]: the data a tracker's `x` solved; the current ones
+    /// until [`Self::retarget`]). The IMU residuals are linear in `x`: their Gauss-Newton
+    /// terms take the new directions. Tracked frames at N = 3, with the first model at the
+    /// previous frame's solution: noisy vision 8.8 -> 6.5 iterations, fusion 8.3 -> 6.8,
+    /// P23 7.4 -> 5.3; exact vision and fusion 5 -> 4 (`docs/performance.md`).
+    fn warm_lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
+        hessian.clear();
+        self.add_local_lagrangian_hessian(x, multipliers, &mut hessian.band);
+        self.markers
+            .add_hessian(x, hessian, MarkerCurvature::Previous);
     }
 
     fn num_gauge_rows(&self) -> usize {
@@ -1191,6 +1245,51 @@ mod tests {
         exact.retract(&x, &d, &mut out);
         assert!(out.iter().zip(&x).zip(&d).all(|((o, x), d)| *o == x + d));
         assert!(problem.shifted_newton() && !exact.shifted_newton());
+    }
+
+    /// The warm Hessian of a retargeted problem is the previous data's Hessian (the markers'
+    /// curvature against the previous targets), its plain Hessian the new data's; before any
+    /// retarget the two agree.
+    #[test]
+    fn the_warm_hessian_takes_the_marker_curvature_of_the_previous_data() {
+        let layout = spatial(3);
+        let before = measurements(3, false, 5);
+        let mut after = before.clone();
+        for k in before.seen_knots().filter(|&k| k > 0) {
+            let p = before.position_mm(k).unwrap() + Vector3::new(0.5, -2.0, 1.0) * k as f64;
+            after = after.with_position(k, p).unwrap();
+        }
+        let noise = NoiseModel::default();
+        let build =
+            |m: &Measurements| ReconstructionProblem::map(layout, m, 1.0, ALL_SENSORS, &noise);
+        let (old, new) = (build(&before), build(&after));
+        let mut tracked = build(&before);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+        let x: Vec<f64> = (0..tracked.num_variables())
+            .map(|_| rng.gen_range(-1.0..1.0))
+            .collect();
+        let lambda = [0.4, -0.9, 1.3];
+        let hessian = |p: &ReconstructionProblem, warm: bool| {
+            let mut h = p.hessian_pattern();
+            if warm {
+                p.warm_lagrangian_hessian(&x, &lambda, &mut h);
+            } else {
+                p.lagrangian_hessian(&x, &lambda, &mut h);
+            }
+            h.to_dense()
+        };
+        let gap = |a: &nalgebra::DMatrix<f64>, b: &nalgebra::DMatrix<f64>| (a - b).amax();
+        assert_eq!(
+            gap(&hessian(&tracked, true), &hessian(&tracked, false)),
+            0.0
+        );
+        tracked.retarget(&after, 1.0);
+        let scale = hessian(&old, false).amax();
+        assert!(gap(&hessian(&tracked, true), &hessian(&old, false)) < 1e-12 * scale);
+        assert!(gap(&hessian(&tracked, false), &hessian(&new, false)) < 1e-12 * scale);
+        // The markers' change reaches the curvature (the test would pass vacuously otherwise).
+        let change = gap(&hessian(&old, false), &hessian(&new, false));
+        assert!(change > 1e-3 * scale, "{change} {scale}");
     }
 
     /// `add_retraction_curvature` is the retraction's second-order term: for any gradient

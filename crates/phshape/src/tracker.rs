@@ -229,6 +229,22 @@ mod tests {
         }
     }
 
+    /// The first model of a tracked frame takes the markers' curvature from the previous
+    /// frame's data (`Problem::warm_lagrangian_hessian`): exact N = 3 frames with markers
+    /// then converge in four iterations (five with the current residuals' curvature).
+    #[test]
+    fn tracked_frames_with_markers_converge_in_four_iterations() {
+        for sensors in [Sensors::Vision, Sensors::Fusion] {
+            let options = crate::benchmark::estimate_only();
+            let mut tracker = Tracker::new(&rod(3, sensors, 0.99).unwrap(), &options).unwrap();
+            for bend in [1.0, 0.99, 1.0] {
+                let report = tracker.update(&rod(3, sensors, bend).unwrap()).unwrap();
+                assert_eq!(report.termination, Termination::Converged, "{sensors:?}");
+                assert!(report.iterations <= 4, "{sensors:?}: {report:?}");
+            }
+        }
+    }
+
     /// Noisy frames: a shape tolerance of 0.01 mm takes fewer iterations, every frame still
     /// converged with the lengths met, the knots near the fully converged ones.
     #[test]
