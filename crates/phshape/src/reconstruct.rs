@@ -195,6 +195,11 @@ pub struct Reconstruction {
 /// stay within 15 times (a position-only S curve, which wiggles to meet its knots), artefacts
 /// are above 10^6 times.
 const BRANCH_ENERGY_FACTOR: f64 = 50.0;
+/// The noise-aware estimate's seed (the tangent-only solve of a cold start with markers)
+/// stops once a full Newton step moves no knot by more than this share of the marker noise
+/// ([`SolverOptions::shape_tolerance`]): it only starts the estimate, whose markers move the
+/// knots by about the noise. Cold starts at N = 25-100 took 5-6 iterations, now 3-5.
+const SEED_SHAPE_SHARE: f64 = 0.1;
 /// Alternative starts tried when the smooth start does not converge.
 const RESTARTS: usize = 8;
 /// Alternative starts tried at least, once one has converged, to compare energies.
@@ -474,7 +479,17 @@ fn fit(
             // For the noise-aware estimate this solve only seeds the next one: the solver
             // may take its faster steps.
             problem.branch_sensitive = exact;
-            let stage = solve_stage(problem, &guess, &solver_options);
+            // ... and it need not be converged further than a share of the marker noise.
+            let seed_options = match &options.estimator {
+                Estimator::NoiseAware(noise) => SolverOptions {
+                    shape_tolerance: solver_options
+                        .shape_tolerance
+                        .max(SEED_SHAPE_SHARE * noise.sigma_position_mm / unit_mm),
+                    ..solver_options.clone()
+                },
+                Estimator::Exact => solver_options.clone(),
+            };
+            let stage = solve_stage(problem, &guess, &seed_options);
             iterations += stage.report.iterations;
             history.extend(stage.history);
             if stage.report.termination == Termination::Converged {

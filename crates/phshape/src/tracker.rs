@@ -164,6 +164,12 @@ impl Tracker {
         &self.report
     }
 
+    /// The last update's iterations, when [`crate::SolverOptions::record_history`] is set in
+    /// the tracker's options (empty otherwise).
+    pub fn history(&self) -> &[crate::solver::IterationRecord] {
+        self.problem.history()
+    }
+
     /// The model of the tracked backbone.
     pub fn mode(&self) -> Mode {
         self.layout.mode
