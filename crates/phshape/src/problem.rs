@@ -282,9 +282,6 @@ struct Markers {
     knots: Vec<usize>,
     /// Their positions relative to the anchor, scaled.
     targets: Vec<[f64; 3]>,
-    /// The targets before the last [`Markers::retarget`] (the targets themselves until
-    /// then): the data a tracker's warm start solved ([`MarkerCurvature::Previous`]).
-    previous_targets: Vec<[f64; 3]>,
     active: Vec<bool>,
     /// `(unit / sigma)^2`, every coordinate.
     weight: f64,
@@ -297,20 +294,6 @@ struct Markers {
     scratch: RefCell<Vec<f64>>,
 }
 
-/// Which residuals weigh the links' curvature `s_l hess g_l` in the markers' Hessian.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum MarkerCurvature {
-    /// None: the Gauss-Newton Hessian.
-    None,
-    /// The residuals at `x`: the exact Hessian.
-    Current,
-    /// The residuals at `x` against the previous targets
-    /// ([`Problem::warm_lagrangian_hessian`]). At the previous frame's solution they are
-    /// the misfit that solution left, a guess of the new solution's; the current residuals
-    /// there add the whole change of the markers, most of which the new solution follows.
-    Previous,
-}
-
 impl Markers {
     fn new(layout: Layout, knots: Vec<usize>, targets: Vec<[f64; 3]>, weight: f64) -> Self {
         let axes = match layout.mode {
@@ -321,7 +304,6 @@ impl Markers {
             layout,
             active: vec![true; knots.len()],
             knots,
-            previous_targets: targets.clone(),
             targets,
             weight,
             axes,
@@ -351,10 +333,8 @@ impl Markers {
         self.scratch.borrow_mut().resize(self.links.len() * 3, 0.0);
     }
 
-    /// The positions of `frame`'s markers (the same seen knots) as the targets; the current
-    /// ones become the previous targets.
+    /// The positions of `frame`'s markers (the same seen knots) as the targets.
     fn retarget(&mut self, frame: &Measurements, unit_mm: f64) {
-        self.previous_targets.copy_from_slice(&self.targets);
         let anchor = frame.base_position_mm();
         for (target, &k) in self.targets.iter_mut().zip(&self.knots) {
             let t = (frame.position_mm(k).expect("same markers") - anchor) / unit_mm;
@@ -369,18 +349,13 @@ impl Markers {
 
     /// The residuals at `x` into `r` (row `axes * l + a`); returns `sum |r|^2`.
     fn residuals(&self, x: &[f64], r: &mut [f64]) -> f64 {
-        self.residuals_against(&self.targets, x, r)
-    }
-
-    /// [`Self::residuals`] against `targets` (the current or the previous ones).
-    fn residuals_against(&self, targets: &[[f64; 3]], x: &[f64], r: &mut [f64]) -> f64 {
         let a = self.axes;
         let mut position = [0.0; 3];
         let mut total = 0.0;
         for (l, (j, forms)) in self.links.iter().enumerate() {
             for axis in 0..a {
                 position[axis] += forms[axis].value(x);
-                let residual = position[axis] - targets[*j][axis];
+                let residual = position[axis] - self.targets[*j][axis];
                 r[a * l + axis] = residual;
                 total += residual * residual;
             }
@@ -391,12 +366,7 @@ impl Markers {
     /// The weighted suffix sums `s_l = w sum_{j >= l} r_j` at `x` into `r`: the scale of each
     /// link's gradient in the objective's gradient.
     fn suffix_sums(&self, x: &[f64], r: &mut [f64]) {
-        self.suffix_sums_against(&self.targets, x, r);
-    }
-
-    /// [`Self::suffix_sums`] against `targets`.
-    fn suffix_sums_against(&self, targets: &[[f64; 3]], x: &[f64], r: &mut [f64]) {
-        self.residuals_against(targets, x, r);
+        self.residuals(x, r);
         let a = self.axes;
         let rows = self.num_rows();
         for i in (0..rows).rev() {
@@ -423,18 +393,13 @@ impl Markers {
         }
     }
 
-    /// The chain's rows (the link gradients) and weights into `hessian.chain`, and the
-    /// links' curvature `sum_l s_l hess g_l` into the band, `s` the weighted suffix sums of
-    /// the residuals `curvature` names.
-    fn add_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: MarkerCurvature) {
-        let targets = match curvature {
-            MarkerCurvature::None => None,
-            MarkerCurvature::Current => Some(&self.targets),
-            MarkerCurvature::Previous => Some(&self.previous_targets),
-        };
-        if let Some(targets) = targets {
+    /// The chain's rows (the link gradients) and weights into `hessian.chain`, and, when
+    /// `curvature` (the exact Hessian; the Gauss-Newton one leaves it out), the links'
+    /// curvature `sum_l s_l hess g_l` into the band.
+    fn add_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
+        if curvature {
             let mut s = self.scratch.borrow_mut();
-            self.suffix_sums_against(targets, x, &mut s);
+            self.suffix_sums(x, &mut s);
             for (l, (_, forms)) in self.links.iter().enumerate() {
                 for axis in 0..self.axes {
                     forms[axis].add_hessian(s[self.axes * l + axis], &mut hessian.band);
@@ -802,12 +767,7 @@ impl ReconstructionProblem {
     /// `curvature`; and the markers' chain.
     fn add_objective_hessian(&self, x: &[f64], hessian: &mut Hessian, curvature: bool) {
         self.add_local_objective_hessian(x, &mut hessian.band, curvature);
-        let markers = if curvature {
-            MarkerCurvature::Current
-        } else {
-            MarkerCurvature::None
-        };
-        self.markers.add_hessian(x, hessian, markers);
+        self.markers.add_hessian(x, hessian, curvature);
     }
 
     /// The objective's Hessian without the markers into `sink`: the prior and the active
@@ -1023,21 +983,20 @@ impl Problem for ReconstructionProblem {
     fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
         hessian.clear();
         self.add_local_lagrangian_hessian(x, multipliers, &mut hessian.band);
-        self.markers
-            .add_hessian(x, hessian, MarkerCurvature::Current);
+        self.markers.add_hessian(x, hessian, true);
     }
 
-    /// The markers' curvature weighed by the residuals against the previous targets
-    /// ([`MarkerCurvature::Previous`]: the data a tracker's `x` solved; the current ones
-    /// until [`Self::retarget`]). The IMU residuals are linear in `x`: their Gauss-Newton
-    /// terms take the new directions. Tracked frames at N = 3, with the first model at the
-    /// previous frame's solution: noisy vision 8.8 -> 6.5 iterations, fusion 8.3 -> 6.8,
-    /// P23 7.4 -> 5.3; exact vision and fusion 5 -> 4 (`docs/performance.md`).
-    fn warm_lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
+    /// The markers' Gauss-Newton Hessian, without their residuals' curvature
+    /// `sum_l s_l hess g_l` (weight `1 / sigma^2`): at a start that did not see the markers
+    /// (the seed of a cold start, the previous frame's solution) the residuals are mostly
+    /// what the solve removes, and the solution's misfit is unknown. With the start's
+    /// residuals the first step of an exact tracked N = 3 vision frame went from 0.015 to
+    /// 0.047 away from the solution. The IMU residuals are linear in `x`: their
+    /// Gauss-Newton terms are their whole Hessian.
+    fn start_lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
         hessian.clear();
         self.add_local_lagrangian_hessian(x, multipliers, &mut hessian.band);
-        self.markers
-            .add_hessian(x, hessian, MarkerCurvature::Previous);
+        self.markers.add_hessian(x, hessian, false);
     }
 
     fn num_gauge_rows(&self) -> usize {
@@ -1247,49 +1206,41 @@ mod tests {
         assert!(problem.shifted_newton() && !exact.shifted_newton());
     }
 
-    /// The warm Hessian of a retargeted problem is the previous data's Hessian (the markers'
-    /// curvature against the previous targets), its plain Hessian the new data's; before any
-    /// retarget the two agree.
+    /// The start Hessian is the Lagrangian's less exactly the markers' residual curvature
+    /// (which matters where the markers are not met).
     #[test]
-    fn the_warm_hessian_takes_the_marker_curvature_of_the_previous_data() {
+    fn the_start_hessian_drops_only_the_markers_residual_curvature() {
         let layout = spatial(3);
-        let before = measurements(3, false, 5);
-        let mut after = before.clone();
-        for k in before.seen_knots().filter(|&k| k > 0) {
-            let p = before.position_mm(k).unwrap() + Vector3::new(0.5, -2.0, 1.0) * k as f64;
-            after = after.with_position(k, p).unwrap();
-        }
-        let noise = NoiseModel::default();
-        let build =
-            |m: &Measurements| ReconstructionProblem::map(layout, m, 1.0, ALL_SENSORS, &noise);
-        let (old, new) = (build(&before), build(&after));
-        let mut tracked = build(&before);
+        let m = measurements(3, false, 5);
+        let problem =
+            ReconstructionProblem::map(layout, &m, 1.0, ALL_SENSORS, &NoiseModel::default());
         let mut rng = rand::rngs::StdRng::seed_from_u64(21);
-        let x: Vec<f64> = (0..tracked.num_variables())
+        let x: Vec<f64> = (0..problem.num_variables())
             .map(|_| rng.gen_range(-1.0..1.0))
             .collect();
         let lambda = [0.4, -0.9, 1.3];
-        let hessian = |p: &ReconstructionProblem, warm: bool| {
-            let mut h = p.hessian_pattern();
-            if warm {
-                p.warm_lagrangian_hessian(&x, &lambda, &mut h);
-            } else {
-                p.lagrangian_hessian(&x, &lambda, &mut h);
-            }
+        let dense = |fill: &dyn Fn(&mut Hessian)| {
+            let mut h = problem.hessian_pattern();
+            fill(&mut h);
             h.to_dense()
         };
-        let gap = |a: &nalgebra::DMatrix<f64>, b: &nalgebra::DMatrix<f64>| (a - b).amax();
-        assert_eq!(
-            gap(&hessian(&tracked, true), &hessian(&tracked, false)),
-            0.0
-        );
-        tracked.retarget(&after, 1.0);
-        let scale = hessian(&old, false).amax();
-        assert!(gap(&hessian(&tracked, true), &hessian(&old, false)) < 1e-12 * scale);
-        assert!(gap(&hessian(&tracked, false), &hessian(&new, false)) < 1e-12 * scale);
-        // The markers' change reaches the curvature (the test would pass vacuously otherwise).
-        let change = gap(&hessian(&old, false), &hessian(&new, false));
-        assert!(change > 1e-3 * scale, "{change} {scale}");
+        let full = dense(&|h| problem.lagrangian_hessian(&x, &lambda, h));
+        let start = dense(&|h| problem.start_lagrangian_hessian(&x, &lambda, h));
+        // The markers' residual curvature `sum_l s_l hess g_l`, assembled apart.
+        let markers = &problem.markers;
+        let curvature = dense(&|h| {
+            h.clear();
+            let mut s = vec![0.0; markers.num_rows()];
+            markers.suffix_sums(&x, &mut s);
+            for (l, (_, forms)) in markers.links.iter().enumerate() {
+                for axis in 0..markers.axes {
+                    forms[axis].add_hessian(s[markers.axes * l + axis], &mut h.band);
+                }
+            }
+        });
+        let scale = full.amax();
+        assert!((&full - &curvature - &start).amax() < 1e-12 * scale);
+        assert!(curvature.amax() > 1e-3 * scale, "the markers are met at x");
     }
 
     /// `add_retraction_curvature` is the retraction's second-order term: for any gradient

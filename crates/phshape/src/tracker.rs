@@ -235,9 +235,9 @@ mod tests {
         }
     }
 
-    /// The first model of a tracked frame takes the markers' curvature from the previous
-    /// frame's data (`Problem::warm_lagrangian_hessian`): exact N = 3 frames with markers
-    /// then converge in four iterations (five with the current residuals' curvature).
+    /// The first model of a tracked frame leaves out the markers' residual curvature
+    /// (`Problem::start_lagrangian_hessian`): exact N = 3 frames with markers then converge
+    /// in four iterations (five with the start's residuals).
     #[test]
     fn tracked_frames_with_markers_converge_in_four_iterations() {
         for sensors in [Sensors::Vision, Sensors::Fusion] {

@@ -332,10 +332,10 @@ impl Problem for LiftedProblem {
         }
     }
 
-    // The warm Hessian stays the default (the current multipliers). The lifted analogue of
-    // the coefficient form's (the links' multipliers from the previous targets, the
-    // weighted suffix sums of `p_j - t_j_prev`) took exact tracked frames at N = 12-50 from
-    // 4 to 3 iterations, but noisy ones at N = 200 from 27 to 32-39 (`docs/performance.md`).
+    // The start Hessian stays the default. The lifted analogues of the coefficient form's
+    // (zero links' multipliers, or those of the previous frame's residuals) took exact
+    // tracked frames at N = 12-50 from 4 to 3 iterations, but noisy ones at N = 200 from
+    // 27 to 32-39, and cold starts at N = 6-100 one to three more (`docs/performance.md`).
 
     fn num_gauge_rows(&self) -> usize {
         self.inner.num_gauge_rows()

@@ -67,13 +67,12 @@ pub trait Problem {
     /// Writes the Hessian of the Lagrangian `f + lambda^T c` at `x` into a Hessian of the
     /// shape of [`Problem::hessian_pattern`].
     fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian);
-    /// The Hessian of the first model of a warm start ([`SolverOptions::warm_start`]), where
-    /// `x` solved the previous data. A problem whose Hessian weighs curvature by residuals
-    /// of data that changed may weigh it by the residuals the previous data left at `x`:
-    /// the current ones are mostly the change of the data, not the misfit the new solution
-    /// will have. This is the Hessian of the parametric solution's tangent predictor.
-    /// Default: [`Problem::lagrangian_hessian`].
-    fn warm_lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
+    /// The Hessian of a solve's first model, at its start `x`. A problem whose Hessian weighs
+    /// curvature by residuals may leave out, or estimate, the solution's residuals there: at
+    /// a start that did not see the data (a seed, the previous frame's solution) the
+    /// residuals are mostly what the solve will remove. Default:
+    /// [`Problem::lagrangian_hessian`].
+    fn start_lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
         self.lagrangian_hessian(x, multipliers, hessian);
     }
     /// Number of gauge rows (continuous symmetries fixed during the step). Default: none.

@@ -793,13 +793,15 @@ pub fn solve<P: Problem>(
         }
 
         if fresh {
-            // From a nearby problem's solution the first gradient is the change of the data,
-            // not a position on the retraction's curve: that model leaves the term out, and
-            // takes the problem's warm Hessian (residual curvature from the previous data).
-            if options.warm_start && iteration == restoration_steps {
-                problem.warm_lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
+            let first = iteration == restoration_steps;
+            if first {
+                problem.start_lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
             } else {
                 problem.lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
+            }
+            // From a nearby problem's solution the first gradient is the change of the data,
+            // not a position on the retraction's curve: that model leaves the term out.
+            if !(options.warm_start && first) {
                 problem.add_retraction_curvature(&ws.x, &ws.lagrangian_gradient, &mut ws.hessian);
             }
         }
