@@ -251,6 +251,28 @@ mod tests {
         }
     }
 
+    /// Two passes over the benchmark's noisy N = 3 frames: every frame converges. (One
+    /// vision frame of the second pass converged with the trust region at the floor of
+    /// floating point, and every frame after it stalled at once when a warm start took
+    /// that radius over.)
+    #[test]
+    fn noisy_tracking_converges_on_every_frame_of_repeated_passes() {
+        let noise = crate::study::noise::SensorNoise::gaussian(1.0, 2.5);
+        for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+            let frames = crate::benchmark::noisy_frames(3, sensors, &noise).unwrap();
+            let options = crate::benchmark::estimate_only();
+            let mut tracker = Tracker::new(&frames[0], &options).unwrap();
+            for (i, frame) in frames.iter().chain(&frames).enumerate() {
+                let report = tracker.update(frame).unwrap();
+                assert_eq!(
+                    report.termination,
+                    Termination::Converged,
+                    "{sensors:?} frame {i}: {report:?}"
+                );
+            }
+        }
+    }
+
     /// Noisy frames: a shape tolerance of 0.01 mm takes fewer iterations, every frame still
     /// converged with the lengths met, the knots near the fully converged ones.
     #[test]

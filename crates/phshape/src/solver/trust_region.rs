@@ -66,6 +66,8 @@ const GROWTH_RATIO: f64 = 0.75;
 /// the prior's valley at ratios of 0.6-0.72 with a fixed radius for a hundred iterations
 /// (46.5 -> 31.3 iterations per frame on average).
 const EAGER_GROWTH_RATIO: f64 = 0.5;
+/// The smallest share of the cold radius `1 + |x|_inf` a warm start begins with.
+const WARM_RADIUS_FLOOR: f64 = 1e-3;
 /// Second-order corrections tried on a rejected step, for problems that take the faster
 /// steps (one for the others, and for an accepted step with a poor ratio).
 const SOC_STEPS: usize = 3;
@@ -713,8 +715,10 @@ pub fn solve<P: Problem>(
     let mut radius = 1.0 + max_abs(&ws.x);
     if options.warm_start && ws.last_radius > 0.0 {
         // The previous frame's steps were alike: start where its solve ended (noisy vision
-        // frames at N = 100 otherwise spent two rejected steps on the first radius).
-        radius = radius.min(ws.last_radius);
+        // frames at N = 100 otherwise spent two rejected steps on the first radius), but not
+        // at the floor where a solve that converged by `FLOOR_FACTOR` left it: from there
+        // every later frame stalled at its first iteration.
+        radius = radius.min(ws.last_radius.max(WARM_RADIUS_FLOOR * radius));
     }
     let mut penalty = 1.0f64;
     let mut best_violation = f64::INFINITY;
@@ -1072,6 +1076,30 @@ mod tests {
             );
             assert!(report.iterations < 30, "{report:?}");
         }
+    }
+
+    /// A warm start after a solve whose trust region collapsed (one that converged at the
+    /// floor of floating point) begins from a usable radius: with the collapsed one it
+    /// stalled at once, and so did every later frame of a tracker.
+    #[test]
+    fn a_warm_start_recovers_from_a_collapsed_radius() {
+        let problem = Toy {
+            inconsistent: false,
+        };
+        let mut ws = SolverWorkspace::new(&problem);
+        let options = SolverOptions::default();
+        assert_eq!(
+            solve(&problem, &[3.0, 4.0], &options, &mut ws).termination,
+            Termination::Converged
+        );
+        ws.last_radius = 1e-300;
+        let warm = SolverOptions {
+            warm_start: true,
+            ..options
+        };
+        let report = solve(&problem, &[0.9, 0.2], &warm, &mut ws);
+        assert_eq!(report.termination, Termination::Converged, "{report:?}");
+        assert!((ws.solution()[1] + 0.5).abs() < 1e-9, "{:?}", ws.solution());
     }
 
     #[test]
