@@ -63,25 +63,29 @@ impl LocalQuadratic {
     fn nonzeros(&self) -> &Nonzeros {
         self.sparse.get_or_init(|| {
             let n = self.len;
-            // Room for every index, so that `set_linear` never reallocates.
+            // Sized once (a cold start compresses every form of two problems): the matrix's
+            // count first, and room for every index, so that `set_linear` never reallocates.
+            let count = self.matrix.iter().filter(|&&m| m != 0.0).count();
             let mut out = Nonzeros {
-                matrix: Vec::new(),
+                matrix: Vec::with_capacity(count),
                 linear: Vec::with_capacity(n),
                 active: Vec::with_capacity(n),
             };
-            for i in 0..n {
-                let mut active = self.linear[i] != 0.0;
-                if active {
-                    out.linear.push((i as u32, self.linear[i]));
+            if n == 0 {
+                return out;
+            }
+            for (i, row) in self.matrix.chunks_exact(n).enumerate() {
+                let g = self.linear[i];
+                if g != 0.0 {
+                    out.linear.push((i as u32, g));
                 }
-                for j in 0..n {
-                    let m = self.matrix[i * n + j];
+                let before = out.matrix.len();
+                for (j, &m) in row.iter().enumerate() {
                     if m != 0.0 {
                         out.matrix.push((i as u32, j as u32, m));
-                        active = true;
                     }
                 }
-                if active {
+                if g != 0.0 || out.matrix.len() > before {
                     out.active.push(i as u32);
                 }
             }
