@@ -164,7 +164,7 @@ impl Tracker {
         &self.report
     }
 
-    /// The last update's iterations, when [`crate::SolverOptions::record_history`] is set in
+    /// The last update's iterations, when [`crate::solver::SolverOptions::record_history`] is set in
     /// the tracker's options (empty otherwise).
     pub fn history(&self) -> &[crate::solver::IterationRecord] {
         self.problem.history()
