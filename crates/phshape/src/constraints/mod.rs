@@ -173,6 +173,7 @@ pub(crate) fn add_im_product(
 }
 
 /// `form += scale * Re(u)` (`imaginary = false`) or `scale * Im(u)`.
+#[cfg(test)]
 pub(crate) fn add_part(form: &mut LocalQuadratic, scale: f64, u: &ComplexLinear, imaginary: bool) {
     form.add_linear(scale, if imaginary { &u.im } else { &u.re });
 }

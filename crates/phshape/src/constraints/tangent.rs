@@ -15,7 +15,7 @@
 //! `|B alpha - A beta| = sqrt(sigma) sin(theta / 2)` exactly, with `theta` the angle between
 //! the curve's tangent and `t` and `sigma` the parametric speed at the knot.
 
-use super::{add_im_product, add_part, add_re_product, ComplexLinear, Window};
+use super::{add_im_product, add_re_product, ComplexLinear, Window};
 use crate::hopf::hopf_preimage;
 use crate::layout::{Component, Layout, Mode};
 use crate::quadratic::LocalQuadratic;
@@ -38,29 +38,30 @@ fn knot_values(window: &Window, knot: usize) -> (ComplexLinear, ComplexLinear) {
 ///
 /// In the planar mode the tangent's z component must be zero for the form to be exact; the
 /// caller checks that.
+///
+/// Built from [`direction_coefficients`] (the general complex-linear algebra of the other
+/// forms allocated a dozen vectors per knot, 4 % of a cold N = 3 solve); the tests check the
+/// two against each other.
 pub fn knot_direction(
     layout: Layout,
     knot: usize,
     tangent: &Vector3<f64>,
 ) -> Option<Vec<LocalQuadratic>> {
-    let (big_a, big_b) = hopf_preimage(tangent)?;
     let window = Window::new(layout, knot, 2);
-    let (alpha, beta) = knot_values(&window, knot);
-    let residual = alpha.scaled(big_b).plus(-big_a, &beta);
     let parts: &[bool] = match layout.mode {
         Mode::Spatial => &[false, true],
         Mode::Planar => &[false],
     };
-    Some(
-        parts
-            .iter()
-            .map(|&imaginary| {
-                let mut form = window.zero_form();
-                add_part(&mut form, 1.0, &residual, imaginary);
-                form
-            })
-            .collect(),
-    )
+    parts
+        .iter()
+        .map(|&imaginary| {
+            let (values, len) = direction_coefficients(layout.mode, tangent, imaginary)?;
+            let mut form = window.zero_form();
+            debug_assert_eq!(len, form.len());
+            form.add_linear(1.0, &values[..len]);
+            Some(form)
+        })
+        .collect()
 }
 
 /// The linear part of one part of the direction form at a knot, for the measured direction
@@ -118,8 +119,21 @@ pub fn knot_hodograph(layout: Layout, knot: usize) -> [LocalQuadratic; 3] {
 
 #[cfg(test)]
 mod tests {
+    use super::super::add_part;
     use super::*;
 
+    /// `B alpha - A beta` by the complex-linear algebra of the other forms: its real and
+    /// imaginary parts (the reference for [`knot_direction`]).
+    fn reference_direction(layout: Layout, knot: usize, tangent: &Vector3<f64>) -> ComplexLinear {
+        let (big_a, big_b) = hopf_preimage(tangent).unwrap();
+        let window = Window::new(layout, knot, 2);
+        let (alpha, beta) = knot_values(&window, knot);
+        alpha.scaled(big_b).plus(-big_a, &beta)
+    }
+
+    /// The direction forms are the real and imaginary parts of `B alpha - A beta` built by
+    /// the general algebra, and a form's linear part is what `direction_coefficients` (the
+    /// in-place update of a tracked frame) writes.
     #[test]
     fn the_in_place_coefficients_are_the_direction_forms() {
         use crate::constraints::test_support::{layouts, random_x};
@@ -136,7 +150,17 @@ mod tests {
             );
             for knot in 0..=layout.num_segments {
                 let forms = knot_direction(layout, knot, &tangent).unwrap();
+                let residual = reference_direction(layout, knot, &tangent);
+                let parts = if layout.mode == Mode::Planar { 1 } else { 2 };
+                assert_eq!(forms.len(), parts);
                 for (part, form) in forms.iter().enumerate() {
+                    let mut reference = Window::new(layout, knot, 2).zero_form();
+                    add_part(&mut reference, 1.0, &residual, part == 1);
+                    assert_eq!(form.offset(), reference.offset());
+                    assert!(
+                        (form.value(&x) - reference.value(&x)).abs() < 1e-14,
+                        "{layout:?} knot {knot} part {part}"
+                    );
                     let (c, len) =
                         direction_coefficients(layout.mode, &tangent, part == 1).unwrap();
                     assert_eq!(len, form.len());

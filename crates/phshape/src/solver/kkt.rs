@@ -372,6 +372,7 @@ impl LiftedKkt {
         }
         self.any_eliminated = self.eliminated.contains(&true);
         self.kept_below.clear();
+        self.kept_below.reserve(n);
         self.kept_above.clear();
         self.kept_above.resize(n, ELIMINATED);
         let mut below = ELIMINATED;

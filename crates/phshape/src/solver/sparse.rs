@@ -45,20 +45,25 @@ impl RowWindows {
     /// # Panics
     /// If a window reaches past `ncols`.
     pub fn new(ncols: usize, windows: impl IntoIterator<Item = (usize, usize)>) -> Self {
+        let windows = windows.into_iter();
+        let rows = windows.size_hint().0;
         let mut out = Self {
             ncols,
-            starts: Vec::new(),
-            lens: Vec::new(),
-            offsets: Vec::new(),
+            starts: Vec::with_capacity(rows),
+            lens: Vec::with_capacity(rows),
+            offsets: Vec::with_capacity(rows),
             values: Vec::new(),
         };
+        let mut total = 0;
         for (start, len) in windows {
             assert!(start + len <= ncols, "window {start}+{len} past {ncols}");
             out.starts.push(start);
             out.lens.push(len);
-            out.offsets.push(out.values.len());
-            out.values.resize(out.values.len() + len, 0.0);
+            out.offsets.push(total);
+            total += len;
         }
+        // (One allocation for the values: a cold start builds a dozen of these.)
+        out.values = vec![0.0; total];
         out
     }
 
