@@ -993,9 +993,25 @@ impl Problem for ReconstructionProblem {
     /// residuals the first step of an exact tracked N = 3 vision frame went from 0.015 to
     /// 0.047 away from the solution. The IMU residuals are linear in `x`: their
     /// Gauss-Newton terms are their whole Hessian.
-    fn start_lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
+    ///
+    /// A warm start also leaves out the constraints' curvature `sum_i lambda_i hess c_i`:
+    /// its least-squares multipliers are fitted to a gradient that is mostly the change of
+    /// the data. Noisy tracked frames took 6-19 % fewer iterations (IMU N = 3-200, P23
+    /// N = 3 and 50-200, vision N = 3), exact ones as many or fewer; on cold starts the
+    /// multipliers help (P23 at N = 25-200 took 1-3 more iterations without them).
+    fn start_lagrangian_hessian(
+        &self,
+        x: &[f64],
+        multipliers: &[f64],
+        warm: bool,
+        hessian: &mut Hessian,
+    ) {
         hessian.clear();
-        self.add_local_lagrangian_hessian(x, multipliers, &mut hessian.band);
+        if warm {
+            self.add_local_objective_hessian(x, &mut hessian.band, true);
+        } else {
+            self.add_local_lagrangian_hessian(x, multipliers, &mut hessian.band);
+        }
         self.markers.add_hessian(x, hessian, false);
     }
 
@@ -1207,7 +1223,8 @@ mod tests {
     }
 
     /// The start Hessian is the Lagrangian's less exactly the markers' residual curvature
-    /// (which matters where the markers are not met).
+    /// (which matters where the markers are not met), and a warm start's also less the
+    /// constraints' curvature.
     #[test]
     fn the_start_hessian_drops_only_the_markers_residual_curvature() {
         let layout = spatial(3);
@@ -1225,7 +1242,7 @@ mod tests {
             h.to_dense()
         };
         let full = dense(&|h| problem.lagrangian_hessian(&x, &lambda, h));
-        let start = dense(&|h| problem.start_lagrangian_hessian(&x, &lambda, h));
+        let start = dense(&|h| problem.start_lagrangian_hessian(&x, &lambda, false, h));
         // The markers' residual curvature `sum_l s_l hess g_l`, assembled apart.
         let markers = &problem.markers;
         let curvature = dense(&|h| {
@@ -1238,9 +1255,23 @@ mod tests {
                 }
             }
         });
+        // A warm start also leaves out the constraints' curvature.
+        let warm = dense(&|h| problem.start_lagrangian_hessian(&x, &lambda, true, h));
+        let constraints = dense(&|h| {
+            h.clear();
+            for (q, &l) in problem.constraints.iter().zip(&lambda) {
+                q.add_hessian(l, &mut h.band);
+            }
+        });
         let scale = full.amax();
         assert!((&full - &curvature - &start).amax() < 1e-12 * scale);
+        assert!((&full - &curvature - &constraints - &warm).amax() < 1e-12 * scale);
         assert!(curvature.amax() > 1e-3 * scale, "the markers are met at x");
+        assert!(
+            constraints.amax() > 1e-6 * scale,
+            "{} {scale}",
+            constraints.amax()
+        );
     }
 
     /// `add_retraction_curvature` is the retraction's second-order term: for any gradient

@@ -67,12 +67,19 @@ pub trait Problem {
     /// Writes the Hessian of the Lagrangian `f + lambda^T c` at `x` into a Hessian of the
     /// shape of [`Problem::hessian_pattern`].
     fn lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian);
-    /// The Hessian of a solve's first model, at its start `x`. A problem whose Hessian weighs
-    /// curvature by residuals may leave out, or estimate, the solution's residuals there: at
-    /// a start that did not see the data (a seed, the previous frame's solution) the
-    /// residuals are mostly what the solve will remove. Default:
-    /// [`Problem::lagrangian_hessian`].
-    fn start_lagrangian_hessian(&self, x: &[f64], multipliers: &[f64], hessian: &mut Hessian) {
+    /// The Hessian of a solve's first model, at its start `x`; `warm` when `x` solved a
+    /// nearby problem ([`SolverOptions::warm_start`]). A problem whose Hessian weighs
+    /// curvature by residuals or multipliers may leave out, or estimate, the solution's
+    /// there: at a start that did not see the data (a seed, the previous frame's solution)
+    /// the residuals, and the least-squares multipliers fitted to them, are mostly what the
+    /// solve will remove. Default: [`Problem::lagrangian_hessian`].
+    fn start_lagrangian_hessian(
+        &self,
+        x: &[f64],
+        multipliers: &[f64],
+        _warm: bool,
+        hessian: &mut Hessian,
+    ) {
         self.lagrangian_hessian(x, multipliers, hessian);
     }
     /// Number of gauge rows (continuous symmetries fixed during the step). Default: none.

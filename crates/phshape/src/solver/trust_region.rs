@@ -799,7 +799,12 @@ pub fn solve<P: Problem>(
         if fresh {
             let first = iteration == restoration_steps;
             if first {
-                problem.start_lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
+                problem.start_lagrangian_hessian(
+                    &ws.x,
+                    &ws.multipliers,
+                    options.warm_start,
+                    &mut ws.hessian,
+                );
             } else {
                 problem.lagrangian_hessian(&ws.x, &ws.multipliers, &mut ws.hessian);
             }
