@@ -333,9 +333,10 @@ impl Problem for LiftedProblem {
     }
 
     // The start Hessian stays the default. The lifted analogues of the coefficient form's
-    // (zero links' multipliers, or those of the previous frame's residuals) took exact
-    // tracked frames at N = 12-50 from 4 to 3 iterations, but noisy ones at N = 200 from
-    // 27 to 32-39, and cold starts at N = 6-100 one to three more (`docs/performance.md`).
+    // (zero links' multipliers, or those of the previous frame's residuals; zero length
+    // multipliers on a warm start) took exact tracked frames at N = 12-50 from 4 to 3
+    // iterations, but noisy ones at N = 200 from 27 to 32-41, and cold starts at N = 6-100
+    // one to three more (`docs/performance.md`).
 
     fn num_gauge_rows(&self) -> usize {
         self.inner.num_gauge_rows()
