@@ -1226,7 +1226,7 @@ mod tests {
     /// (which matters where the markers are not met), and a warm start's also less the
     /// constraints' curvature.
     #[test]
-    fn the_start_hessian_drops_only_the_markers_residual_curvature() {
+    fn the_start_hessian_drops_exactly_the_marker_and_warm_constraint_curvature() {
         let layout = spatial(3);
         let m = measurements(3, false, 5);
         let problem =
