@@ -996,7 +996,7 @@ impl Problem for ReconstructionProblem {
     ///
     /// A warm start also leaves out the constraints' curvature `sum_i lambda_i hess c_i`:
     /// its least-squares multipliers are fitted to a gradient that is mostly the change of
-    /// the data. Noisy tracked frames took 6-19 % fewer iterations (IMU N = 3-200, P23
+    /// the data. Noisy tracked frames took 6-20 % fewer iterations (IMU N = 3-200, P23
     /// N = 3 and 50-200, vision N = 3), exact ones as many or fewer; on cold starts the
     /// multipliers help (P23 at N = 25-200 took 1-3 more iterations without them).
     fn start_lagrangian_hessian(

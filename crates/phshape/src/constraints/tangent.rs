@@ -39,7 +39,7 @@ fn knot_values(window: &Window, knot: usize) -> (ComplexLinear, ComplexLinear) {
 /// In the planar mode the tangent's z component must be zero for the form to be exact; the
 /// caller checks that.
 ///
-/// Built from [`direction_coefficients`] (the general complex-linear algebra of the other
+/// Built from `direction_coefficients` (the general complex-linear algebra of the other
 /// forms allocated a dozen vectors per knot, 4 % of a cold N = 3 solve); the tests check the
 /// two against each other.
 pub fn knot_direction(

@@ -158,10 +158,12 @@ pub struct SolverOptions {
     /// depends on. `0` (the default) keeps only the KKT test.
     pub shape_tolerance: f64,
     /// `x0` is the solution of a nearby problem (the previous frame's): its first gradient
-    /// comes from the change of the data, and the first model leaves out
+    /// comes from the change of the data, so the first model leaves out
     /// [`Problem::add_retraction_curvature`] (with it, warm N = 3 fusion frames took 7
-    /// iterations instead of 4-5); and the trust radius starts at most where the last solve
-    /// of the same workspace ended. Set by `Tracker` and `reconstruct_from`.
+    /// iterations instead of 4-5) and tells [`Problem::start_lagrangian_hessian`] the start
+    /// is warm; and the trust radius starts at most where the last solve of the same
+    /// workspace ended, at least a thousandth of the cold radius. Set by `Tracker` and
+    /// `reconstruct_from`.
     pub warm_start: bool,
 }
 
