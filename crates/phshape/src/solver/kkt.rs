@@ -31,6 +31,10 @@ use super::sparse::{dot, BandCholesky, BandLu, RowWindows, SymmetricBand};
 
 /// Relative regularization of `A A^T` (rank-deficient constraint Jacobians).
 const PROJECTION_REGULARIZATION: f64 = 1e-13;
+/// A normal-equations solve whose residual after one refinement step is below this share
+/// of its right-hand side skips the second (the first removes the regularization's bias,
+/// about `PROJECTION_REGULARIZATION` times the conditioning; what is left is roundoff).
+const REFINED_RESIDUAL: f64 = 1e-14;
 /// Extra bandwidth reserved when a system is first ordered: the gauge row moves with the
 /// largest coefficient pair and widens the band by a row or two, which then needs no new
 /// memory.
@@ -216,20 +220,25 @@ impl NormalEquations {
         self.solution = y;
     }
 
-    /// `out = (A A^T)^{-1} rhs`, with two steps of iterative refinement that remove the bias
-    /// of the regularization wherever `A A^T` is nonsingular; `false` if not factored.
+    /// `out = (A A^T)^{-1} rhs`, with up to two steps of iterative refinement that remove
+    /// the bias of the regularization wherever `A A^T` is nonsingular (the second only if
+    /// the residual after the first is above [`REFINED_RESIDUAL`]); `false` if not factored.
     pub fn solve(&mut self, a: &RowWindows, rhs: &[f64], out: &mut [f64]) -> bool {
         if !self.ok {
             return false;
         }
         self.solve_once(rhs, out, false);
         let mut residual = std::mem::take(&mut self.rows);
-        for _ in 0..2 {
+        let size = rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for step in 0..2 {
             self.columns.fill(0.0);
             a.tr_mul_vec_add(out, 1.0, &mut self.columns);
             a.mul_vec(&self.columns, &mut residual);
             for (res, r) in residual.iter_mut().zip(rhs) {
                 *res = r - *res;
+            }
+            if step > 0 && residual.iter().all(|v| v.abs() <= REFINED_RESIDUAL * size) {
+                break;
             }
             self.solve_once(&residual, out, true);
         }
@@ -325,6 +334,11 @@ pub(super) struct LiftedKkt {
     chain_rows: usize,
     /// The chain added densely instead of lifted (short chains), and its running sums.
     dense_chain: bool,
+    /// With the dense chain, the symmetric factorization's elimination order: the lifted
+    /// system's, each constraint row after the first half of its window (in the matrix's
+    /// own order, primal unknowns first, the last primal pivot of a Hessian singular along
+    /// the gauge orbit is zero). Empty otherwise: the matrix is in that order already.
+    symmetric_order: Vec<usize>,
     running: Vec<f64>,
     delta: Vec<f64>,
     z: [Vec<f64>; 2],
@@ -470,7 +484,18 @@ impl LiftedKkt {
         let lifted_cost = (n + r + c) * bandwidth * 2 * bandwidth;
         let dense_cost = 2 * (n + r).pow(3) / 3;
         self.dense_chain = c > 0 && dense_cost < lifted_cost;
+        self.symmetric_order.clear();
         let size = if self.dense_chain {
+            self.symmetric_order
+                .extend(
+                    self.placement
+                        .iter()
+                        .filter_map(|&(_, block, i)| match block {
+                            Block::Primal => Some(i),
+                            Block::Row => Some(n + i),
+                            Block::Chain => None,
+                        }),
+                );
             self.position.truncate(n + r);
             for (j, p) in self.position.iter_mut().enumerate() {
                 *p = j;
@@ -742,7 +767,7 @@ impl LiftedKkt {
                 }
             }
         }
-        self.ok = size > 0 && self.lu.factor();
+        self.ok = size > 0 && self.lu.factor_symmetric(&self.symmetric_order);
         self.ok
     }
 

@@ -408,6 +408,9 @@ impl BandCholesky {
 
 /// A general band matrix (`kl` sub- and `ku` super-diagonals) and its LU factorization with
 /// partial pivoting.
+///
+/// A symmetric matrix is better factored by [`BandLu::factor_symmetric`]: `L D L^T` without
+/// pivoting, checked, the LU its fallback.
 #[derive(Clone, Debug, Default)]
 pub struct BandLu {
     n: usize,
@@ -419,10 +422,32 @@ pub struct BandLu {
     multipliers: Vec<f64>,
     pivots: Vec<usize>,
     /// The last column of each row that may be nonzero: found when the factorization starts,
-    /// grown by the fill.
+    /// grown by the fill. (After [`Self::factor_symmetric`]: the last row of each column of
+    /// `L`.)
     extent: Vec<usize>,
     ok: bool,
+    /// Whether the last factorization is the symmetric one ([`Self::factor_symmetric`]):
+    /// `data` then still holds the matrix itself.
+    symmetric: bool,
+    /// Whether the symmetric factorization's residual has been checked since it was made.
+    checked: bool,
+    /// `L D L^T`: column `j` of `L` below the diagonal at `j * (kl + 1) + 1 ..`, `D_jj` at
+    /// `j * (kl + 1)`.
+    ldl: Vec<f64>,
+    /// The right-hand side of the first symmetric solve, kept for its residual.
+    rhs: Vec<f64>,
+    /// The symmetric factorization's elimination order of a square matrix (empty: the
+    /// matrix's own), and the permuted vector of its solves.
+    order: Vec<usize>,
+    permuted: Vec<f64>,
 }
+
+/// The symmetric factorization is refused at a pivot below this share of its column's
+/// largest entry (the multipliers would grow past its inverse).
+const SYMMETRIC_PIVOT: f64 = 1e-10;
+/// ... and at a first solve whose residual exceeds this share of `|A| |x| + |b|` (LU with
+/// partial pivoting reaches about `1e-15`).
+const SYMMETRIC_RESIDUAL: f64 = 1e-11;
 
 impl BandLu {
     /// Resets to the zero `n x n` matrix with bands `kl`, `ku` (reusing the buffers).
@@ -432,13 +457,11 @@ impl BandLu {
         self.ku = ku.min(n.saturating_sub(1));
         let width = self.width();
         if self.data.len() == n * width {
-            // Only the columns of the matrix: a small dense system keeps most of its rows'
-            // room for pivoting's fill outside them, and `factor` never reads there.
+            // Only the band of the matrix: the room for pivoting's fill is cleared by the LU
+            // ([`Self::factor`]), which the symmetric factorization of the solver's KKT
+            // systems mostly spares (the room is a third of the storage at N = 100).
             for i in 0..n {
-                let (first, last) = (
-                    i.saturating_sub(self.kl),
-                    (i + self.ku + self.kl).min(n - 1),
-                );
+                let (first, last) = (i.saturating_sub(self.kl), (i + self.ku).min(n - 1));
                 let start = self.at(i, first);
                 self.data[start..=start + (last - first)].fill(0.0);
             }
@@ -451,6 +474,7 @@ impl BandLu {
         self.pivots.resize(n, 0);
         self.extent.resize(n, 0);
         self.ok = false;
+        self.symmetric = false;
     }
 
     fn width(&self) -> usize {
@@ -467,6 +491,11 @@ impl BandLu {
             .reserve((n * kl).saturating_sub(self.multipliers.len()));
         self.pivots.reserve(n.saturating_sub(self.pivots.len()));
         self.extent.reserve(n.saturating_sub(self.extent.len()));
+        self.ldl
+            .reserve((n * (kl + 1)).saturating_sub(self.ldl.len()));
+        self.rhs.reserve(n.saturating_sub(self.rhs.len()));
+        self.order.reserve(n.saturating_sub(self.order.len()));
+        self.permuted.reserve(n.saturating_sub(self.permuted.len()));
     }
 
     fn at(&self, i: usize, j: usize) -> usize {
@@ -515,9 +544,15 @@ impl BandLu {
     /// KKT system end at different columns and rarely need a swap (a sixth less time for
     /// the lifted vision frame at N = 100: `docs/performance.md`).
     pub fn factor(&mut self) -> bool {
+        self.symmetric = false;
         let (n, kl) = (self.n, self.kl);
         let width = self.width();
         self.ok = false;
+        for i in 0..n.saturating_sub(self.ku + 1) {
+            let (first, last) = (i + self.ku + 1, (i + self.ku + kl).min(n - 1));
+            let start = self.at(i, first);
+            self.data[start..=start + (last - first)].fill(0.0);
+        }
         for i in 0..n {
             let last = (i + self.ku).min(n - 1);
             let row = &self.data[self.at(i, i)..=self.at(i, last)];
@@ -574,12 +609,186 @@ impl BandLu {
         true
     }
 
-    /// Solves `A x = rhs` in place with the last factorization.
+    /// Factors a symmetric matrix (`kl = ku`, entries added to both triangles) as
+    /// `A = L D L^T` without pivoting, from the upper triangle; the first solve checks its
+    /// residual against `A`, still in the band storage. A refused pivot
+    /// ([`SYMMETRIC_PIVOT`]) or residual ([`SYMMETRIC_RESIDUAL`]) falls back to
+    /// [`Self::factor`]'s LU with partial pivoting. `false` if that fails too.
+    ///
+    /// For the KKT systems of the solver, `[W A^T; A 0]` in an order that puts each
+    /// constraint row after the first half of its window, the diagonal of a row's pivot is
+    /// `-sum a_j^2 / d_j` over the unknowns eliminated before it, and a symmetric band of
+    /// half-width `b` costs `n b^2 / 2` multiply-adds against the LU's `2 n b^2` (its fill
+    /// doubles the upper band), and its solves `2 n b` against `3 n b`.
+    ///
+    /// `order` (a square matrix only; empty: `0 .. n`) is the elimination order: the
+    /// factorization is that of `P A P^T` with `(P A P^T)_ij = A_{order[i], order[j]}`.
+    pub fn factor_symmetric(&mut self, order: &[usize]) -> bool {
+        let (n, b) = (self.n, self.kl);
+        if b != self.ku {
+            return self.factor();
+        }
+        assert!(
+            order.is_empty() || (b + 1 == n && order.len() == n),
+            "an elimination order for a band or of another size"
+        );
+        self.ok = false;
+        self.symmetric = false;
+        let stride = b + 1;
+        // (Every entry is written below: copied, or zero past its column's extent.)
+        self.ldl.resize(n * stride, 0.0);
+        self.order.clear();
+        self.order.extend_from_slice(order);
+        if order.is_empty() {
+            // Column j of the lower triangle is row j of the upper one, contiguous in `data`.
+            for j in 0..n {
+                let last = (j + b).min(n - 1);
+                let row = &self.data[self.at(j, j)..=self.at(j, last)];
+                let extent = row.iter().rposition(|&v| v != 0.0).unwrap_or(0);
+                let column = &mut self.ldl[j * stride..(j + 1) * stride];
+                column[..=extent].copy_from_slice(&row[..=extent]);
+                column[extent + 1..].fill(0.0);
+                self.extent[j] = j + extent;
+            }
+        } else {
+            for (j, &oj) in order.iter().enumerate() {
+                let row = &self.data[self.at(oj, 0)..=self.at(oj, n - 1)];
+                self.ldl[j * stride + n - j..(j + 1) * stride].fill(0.0);
+                let column = &mut self.ldl[j * stride..j * stride + n - j];
+                for (l, &oi) in column.iter_mut().zip(&order[j..]) {
+                    *l = row[oi];
+                }
+                self.extent[j] = j + column.iter().rposition(|&v| v != 0.0).unwrap_or(0);
+            }
+        }
+        // Right-looking: column j's outer product `u u^T / d` leaves the trailing columns it
+        // reaches (within its extent, grown by the fill), then `L_.j = u / d`.
+        for j in 0..n {
+            let len = self.extent[j] - j;
+            let (head, tail) = self.ldl.split_at_mut((j + 1) * stride);
+            let column = &mut head[j * stride..=j * stride + len];
+            let d = column[0];
+            let largest = column.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if !(d.abs() > SYMMETRIC_PIVOT * largest && d.is_finite()) {
+                return self.factor();
+            }
+            let inverse = 1.0 / d;
+            for c in 1..=len {
+                let uc = column[c];
+                if uc == 0.0 {
+                    continue;
+                }
+                let s = uc * inverse;
+                self.extent[j + c] = self.extent[j + c].max(j + len);
+                let target = &mut tail[(c - 1) * stride..(c - 1) * stride + len - c + 1];
+                for (t, &u) in target.iter_mut().zip(&column[c..]) {
+                    *t -= s * u;
+                }
+            }
+            for v in &mut column[1..] {
+                *v *= inverse;
+            }
+        }
+        self.symmetric = true;
+        self.checked = false;
+        self.ok = true;
+        true
+    }
+
+    /// `x = A^{-1} x` in place by the symmetric factorization (in its elimination order).
+    fn solve_symmetric(&mut self, x: &mut [f64]) {
+        if self.order.is_empty() {
+            self.solve_ldl(x);
+            return;
+        }
+        let mut permuted = std::mem::take(&mut self.permuted);
+        permuted.clear();
+        permuted.extend(self.order.iter().map(|&o| x[o]));
+        self.solve_ldl(&mut permuted);
+        for (&o, &v) in self.order.iter().zip(&permuted) {
+            x[o] = v;
+        }
+        self.permuted = permuted;
+    }
+
+    /// `x = (L D L^T)^{-1} x` in place.
+    fn solve_ldl(&self, x: &mut [f64]) {
+        let n = self.n;
+        let stride = self.kl + 1;
+        for j in 0..n {
+            let len = self.extent[j] - j;
+            let column = &self.ldl[j * stride + 1..=j * stride + len];
+            let y = x[j];
+            for (r, l) in x[j + 1..=j + len].iter_mut().zip(column) {
+                *r -= l * y;
+            }
+        }
+        for (v, d) in x.iter_mut().zip(self.ldl.iter().step_by(stride)) {
+            *v /= d;
+        }
+        for j in (0..n).rev() {
+            let len = self.extent[j] - j;
+            let column = &self.ldl[j * stride + 1..=j * stride + len];
+            x[j] -= dot(column, &x[j + 1..=j + len]);
+        }
+    }
+
+    /// Whether `A x = b` holds to [`SYMMETRIC_RESIDUAL`] (componentwise scale), `A` read
+    /// from the band storage.
+    fn residual_is_small(&self, x: &[f64], b: &[f64]) -> bool {
+        let n = self.n;
+        let (mut worst, mut scale) = (0.0f64, 0.0f64);
+        for (i, bi) in b.iter().enumerate().take(n) {
+            let (first, last) = (i.saturating_sub(self.kl), (i + self.ku).min(n - 1));
+            let row = &self.data[self.at(i, first)..=self.at(i, last)];
+            let (mut ax, mut size) = (0.0, 0.0);
+            for (a, v) in row.iter().zip(&x[first..=last]) {
+                ax += a * v;
+                size += (a * v).abs();
+            }
+            worst = worst.max((bi - ax).abs());
+            scale = scale.max(size + bi.abs());
+        }
+        worst <= SYMMETRIC_RESIDUAL * scale && worst.is_finite()
+    }
+
+    /// Solves `A x = rhs` in place with the last factorization. After
+    /// [`Self::factor_symmetric`], the first solve checks its residual and, if it is too
+    /// large, factors `A` by LU and solves again; the solution is all NaN if that LU is
+    /// singular.
     ///
     /// # Panics
     /// If the last factorization failed.
-    pub fn solve_in_place(&self, rhs: &mut [f64]) {
+    pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         assert!(self.ok, "solve with a failed LU factorization");
+        if self.symmetric {
+            if self.checked {
+                self.solve_symmetric(rhs);
+                return;
+            }
+            let mut kept = std::mem::take(&mut self.rhs);
+            kept.clear();
+            kept.extend_from_slice(rhs);
+            self.solve_symmetric(rhs);
+            let small = self.residual_is_small(rhs, &kept);
+            if !small {
+                rhs.copy_from_slice(&kept);
+            }
+            self.rhs = kept;
+            if small {
+                self.checked = true;
+                return;
+            }
+            if !self.factor() {
+                rhs.fill(f64::NAN);
+                return;
+            }
+        }
+        self.solve_pivoted(rhs);
+    }
+
+    /// The LU's solve.
+    fn solve_pivoted(&self, rhs: &mut [f64]) {
         let (n, kl) = (self.n, self.kl);
         for k in 0..n {
             rhs.swap(k, self.pivots[k]);
@@ -748,6 +957,134 @@ mod tests {
             lu.solve_in_place(&mut x);
             let residual = &dense * DVector::from_column_slice(&x) - DVector::from_vec(rhs);
             assert!(residual.amax() < 1e-10, "n={n} seed={seed}: {residual}");
+        }
+    }
+
+    /// A KKT-like symmetric band matrix: an indefinite `W` on unknowns `0, 2, 4, ..` and a
+    /// constraint row at every odd position coupled to its neighbours (the solver's order:
+    /// each row after the first half of its window).
+    fn interleaved_kkt(n: usize, seed: u64) -> (BandLu, DMatrix<f64>) {
+        let mut r = rng(seed);
+        let b = 3;
+        let mut lu = BandLu::default();
+        lu.reserve(n, b, b);
+        lu.reset(n, b, b);
+        let mut dense = DMatrix::zeros(n, n);
+        for i in 0..n {
+            for j in i.saturating_sub(b)..=i {
+                let both_rows = i % 2 == 1 && j % 2 == 1;
+                let v = match (i == j, both_rows) {
+                    (_, true) => 0.0,
+                    (true, false) => r.gen_range(-1.0..4.0),
+                    (false, false) => r.gen_range(-1.0..1.0),
+                };
+                if v != 0.0 {
+                    lu.add(i, j, v);
+                    dense[(i, j)] = v;
+                    if i != j {
+                        lu.add(j, i, v);
+                        dense[(j, i)] = v;
+                    }
+                }
+            }
+        }
+        (lu, dense)
+    }
+
+    #[test]
+    fn the_symmetric_factorization_solves_indefinite_kkt_systems() {
+        for (n, seed) in [(1, 21), (7, 22), (40, 23), (121, 24)] {
+            let (mut lu, dense) = interleaved_kkt(n, seed);
+            if n == 1 {
+                lu.add(0, 0, 2.0);
+            }
+            let dense = if n == 1 { lu_dense_of(&lu, n) } else { dense };
+            assert!(lu.factor_symmetric(&[]), "n={n}");
+            assert!(lu.symmetric, "n={n}: refused");
+            let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.9).sin() + 0.5).collect();
+            // The first solve checks the residual, the second trusts the factorization.
+            for _ in 0..2 {
+                let mut x = rhs.clone();
+                lu.solve_in_place(&mut x);
+                let x = DVector::from_vec(x);
+                let residual = &dense * &x - DVector::from_vec(rhs.clone());
+                let scale = dense.abs() * x.abs();
+                assert!(
+                    residual.amax() < 1e-12 * (scale.amax() + 1.5),
+                    "n={n}: {} against {}",
+                    residual.amax(),
+                    scale.amax()
+                );
+            }
+            assert!(lu.symmetric && lu.checked, "n={n}: fell back");
+        }
+    }
+
+    fn lu_dense_of(lu: &BandLu, n: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(n, n, |i, j| lu.data[lu.at(i, j)])
+    }
+
+    /// A zero leading pivot is refused before any solve, a tiny one (multipliers of `1e9`)
+    /// by its first solve's residual: both fall back to the LU and solve the system; a
+    /// square matrix in an elimination order that puts the zero pivot after its row is
+    /// factored symmetrically.
+    #[test]
+    fn the_symmetric_factorization_falls_back_to_the_lu() {
+        // [[0, 1], [1, 0]]: zero pivot.
+        let mut swap = BandLu::default();
+        swap.reset(2, 1, 1);
+        swap.add(0, 1, 1.0);
+        swap.add(1, 0, 1.0);
+        assert!(swap.factor_symmetric(&[]));
+        assert!(!swap.symmetric);
+        let mut x = vec![2.0, 3.0];
+        swap.solve_in_place(&mut x);
+        assert_eq!(x, vec![3.0, 2.0]);
+        // A pivot of 1e-9 against entries of 1: accepted, then refused by the residual.
+        let entries = [
+            (0, 0, 1e-9),
+            (0, 1, 1.0),
+            (1, 1, 1.0),
+            (1, 2, 1.0),
+            (2, 2, 1e-9),
+            (2, 3, 1.0),
+            (3, 3, 1.0),
+        ];
+        let mut tiny = BandLu::default();
+        tiny.reset(4, 1, 1);
+        let mut dense = DMatrix::zeros(4, 4);
+        for &(i, j, v) in &entries {
+            tiny.add(i, j, v);
+            dense[(i, j)] = v;
+            if i != j {
+                tiny.add(j, i, v);
+                dense[(j, i)] = v;
+            }
+        }
+        assert!(tiny.factor_symmetric(&[]));
+        assert!(tiny.symmetric, "the pivot test refused it already");
+        let rhs = vec![1.0, -2.0, 0.5, 3.0];
+        let mut x = rhs.clone();
+        tiny.solve_in_place(&mut x);
+        assert!(!tiny.symmetric, "the residual test accepted it");
+        let residual = &dense * DVector::from_column_slice(&x) - DVector::from_vec(rhs);
+        assert!(residual.amax() < 1e-12, "{residual}");
+        // The square [[0, 1, 0], [1, 2, 1], [0, 1, 3]] eliminated in the order 1, 0, 2.
+        let mut square = BandLu::default();
+        square.reset(3, 2, 2);
+        for (i, j, v) in [(0, 1, 1.0), (1, 1, 2.0), (1, 2, 1.0), (2, 2, 3.0)] {
+            square.add(i, j, v);
+            if i != j {
+                square.add(j, i, v);
+            }
+        }
+        assert!(square.factor_symmetric(&[1, 0, 2]));
+        assert!(square.symmetric);
+        let mut x = vec![1.0, 4.0, 4.0];
+        square.solve_in_place(&mut x);
+        assert!(square.symmetric);
+        for (v, e) in x.iter().zip([1.0, 1.0, 1.0]) {
+            assert!((v - e).abs() < 1e-14, "{x:?}");
         }
     }
 }
