@@ -21,6 +21,12 @@ mod lifted;
 pub(crate) use formulation::Formulation;
 use lifted::LiftedProblem;
 
+/// The local gauge row sits on the first coefficient pair whose norm is at least this share
+/// of the largest ([`Problem::gauge_rows`]): a tie-break among nearly equal pairs, not a
+/// looser choice (at one half, three exact-sensor P123 rows of the cases table that
+/// converged no longer did).
+const GAUGE_PAIR_SHARE: f64 = 0.999;
+
 /// What one scalar constraint of the problem stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConstraintKind {
@@ -1113,16 +1119,20 @@ impl Problem for ReconstructionProblem {
     }
 
     /// The gauge `(a_k, b_k) -> e^{i phi} (a_k, b_k)` (method section 3.2): the step is kept
-    /// orthogonal to the orbit direction `i (a_j, b_j)` of the largest coefficient pair `j`.
+    /// orthogonal to the orbit direction `i (a_j, b_j)` of the largest coefficient pair `j`,
+    /// the first of those within [`GAUGE_PAIR_SHARE`] of it: the pairs of a uniform bend
+    /// are equal up to roundoff, and the strict largest jumped between the first and the
+    /// last at every iterate, reordering the KKT system each time (3 % of a tracked N = 100
+    /// vision frame).
     fn gauge_rows(&self, x: &[f64], rows: &mut RowWindows) {
         if self.layout.mode == Mode::Planar {
             return;
         }
-        let block = (0..self.layout.num_coefficients())
-            .max_by(|&i, &j| {
-                let size = |k: usize| x[4 * k..4 * k + 4].iter().map(|v| v * v).sum::<f64>();
-                size(i).total_cmp(&size(j))
-            })
+        let size = |k: usize| x[4 * k..4 * k + 4].iter().map(|v| v * v).sum::<f64>();
+        let count = self.layout.num_coefficients();
+        let largest = (0..count).map(size).fold(0.0f64, f64::max);
+        let block = (0..count)
+            .find(|&k| size(k) >= GAUGE_PAIR_SHARE * GAUGE_PAIR_SHARE * largest)
             .expect("at least three coefficients");
         let v = &x[4 * block..4 * block + 4];
         rows.set_start(0, 4 * block);
