@@ -442,6 +442,18 @@ pub struct BandLu {
     permuted: Vec<f64>,
 }
 
+/// `t = (t - s0 u0) - s1 u1`, elementwise, for slices of one length. (Not inlined: as
+/// arguments the slices are known not to overlap, and the loop vectorizes without the
+/// run-time overlap checks that cost more than the short columns of N = 3.)
+#[inline(never)]
+fn subtract_two_products(target: &mut [f64], (s0, u0): (f64, &[f64]), (s1, u1): (f64, &[f64])) {
+    let len = target.len();
+    let (u0, u1) = (&u0[..len], &u1[..len]);
+    for i in 0..len {
+        target[i] = (target[i] - s0 * u0[i]) - s1 * u1[i];
+    }
+}
+
 /// The symmetric factorization is refused at a pivot below this share of its column's
 /// largest entry (the multipliers would grow past its inverse).
 const SYMMETRIC_PIVOT: f64 = 1e-10;
@@ -661,6 +673,9 @@ impl BandLu {
                 self.extent[j] = j + column.iter().rposition(|&v| v != 0.0).unwrap_or(0);
             }
         }
+        if b + 1 == n {
+            return self.factor_symmetric_square();
+        }
         // Right-looking: column j's outer product `u u^T / d` leaves the trailing columns it
         // reaches (within its extent, grown by the fill), then `L_.j = u / d`.
         for j in 0..n {
@@ -688,6 +703,71 @@ impl BandLu {
             for v in &mut column[1..] {
                 *v *= inverse;
             }
+        }
+        self.symmetric = true;
+        self.checked = false;
+        self.ok = true;
+        true
+    }
+
+    /// [`Self::factor_symmetric`]'s eliminations for a band as wide as the matrix (the
+    /// short KKT systems of N = 3), two pivot columns at a time: each trailing column takes
+    /// both outer products in one pass, `(t - s_0 u_0) - s_1 u_1` (the same roundings as one
+    /// column at a time). Columns are full (extent `n - 1`): at order 24, 276 short passes
+    /// of one column each cost more in loop overhead than their flops.
+    fn factor_symmetric_square(&mut self) -> bool {
+        let n = self.n;
+        self.extent.iter_mut().for_each(|e| *e = n - 1);
+        let ldl = &mut self.ldl[..n * n];
+        let pivot_ok = |column: &[f64]| {
+            let largest = column.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            column[0].abs() > SYMMETRIC_PIVOT * largest && column[0].is_finite()
+        };
+        let mut j = 0;
+        while j < n {
+            let (head, tail) = ldl.split_at_mut((j + 1) * n);
+            let first = &mut head[j * n..(j + 1) * n - j];
+            if !pivot_ok(first) {
+                return self.factor();
+            }
+            let inverse_first = 1.0 / first[0];
+            if j + 1 == n {
+                break;
+            }
+            // Column j + 1 (rows j + 1 ..) from column j, then its own pivot.
+            let (second, rest) = tail.split_at_mut(n);
+            let second = &mut second[..n - j - 1];
+            let s = first[1] * inverse_first;
+            if s != 0.0 {
+                for (t, &u) in second.iter_mut().zip(&first[1..]) {
+                    *t -= s * u;
+                }
+            }
+            if !pivot_ok(second) {
+                return self.factor();
+            }
+            let inverse_second = 1.0 / second[0];
+            // Columns c = j + 2 .., rows c ..: both outer products.
+            for (k, target) in rest.chunks_exact_mut(n).take(n - j - 2).enumerate() {
+                let c = j + 2 + k;
+                let (s0, s1) = (
+                    first[c - j] * inverse_first,
+                    second[c - j - 1] * inverse_second,
+                );
+                let len = n - c;
+                subtract_two_products(
+                    &mut target[..len],
+                    (s0, &first[c - j..c - j + len]),
+                    (s1, &second[c - j - 1..c - j - 1 + len]),
+                );
+            }
+            for v in &mut first[1..] {
+                *v *= inverse_first;
+            }
+            for v in &mut second[1..] {
+                *v *= inverse_second;
+            }
+            j += 2;
         }
         self.symmetric = true;
         self.checked = false;
@@ -1085,6 +1165,54 @@ mod tests {
         assert!(square.symmetric);
         for (v, e) in x.iter().zip([1.0, 1.0, 1.0]) {
             assert!((v - e).abs() < 1e-14, "{x:?}");
+        }
+    }
+
+    /// The square kernel (two pivot columns at a time) makes the band code's eliminations:
+    /// a symmetric indefinite matrix whose corner entries are zero, factored as a square
+    /// (`kl = ku = n - 1`) and as a band (`n - 2`), solves to the same bits, for even and
+    /// odd orders (the last pivot alone).
+    #[test]
+    fn the_square_kernel_repeats_the_band_eliminations() {
+        for (n, seed) in [(3, 31), (6, 32), (24, 33), (33, 34)] {
+            let mut r = rng(seed);
+            let mut entries = Vec::new();
+            for i in 0..n {
+                for j in 0..=i {
+                    let corner = i == n - 1 && j == 0;
+                    let v = if i == j {
+                        let size = n as f64 + r.gen_range(0.0..1.0);
+                        if i % 3 == 1 {
+                            -size
+                        } else {
+                            size
+                        }
+                    } else if corner || (i + 2 * j) % 5 == 0 {
+                        0.0
+                    } else {
+                        r.gen_range(-1.0..1.0)
+                    };
+                    entries.push((i, j, v));
+                }
+            }
+            let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.4).cos()).collect();
+            let solve = |b: usize| {
+                let mut lu = BandLu::default();
+                lu.reserve(n, b, b);
+                lu.reset(n, b, b);
+                for &(i, j, v) in entries.iter().filter(|e| e.2 != 0.0) {
+                    lu.add(i, j, v);
+                    if i != j {
+                        lu.add(j, i, v);
+                    }
+                }
+                assert!(lu.factor_symmetric(&[]) && lu.symmetric, "n={n} b={b}");
+                let mut x = rhs.clone();
+                lu.solve_in_place(&mut x);
+                assert!(lu.symmetric, "n={n} b={b}: fell back");
+                x
+            };
+            assert_eq!(solve(n - 1), solve(n - 2), "n={n}");
         }
     }
 }
