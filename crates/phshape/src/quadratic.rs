@@ -33,11 +33,15 @@ impl PartialEq for LocalQuadratic {
     }
 }
 
-/// The nonzeros of a form, window-local indices.
+/// The nonzeros of a form, window-local indices. `M` is symmetric, so only its upper
+/// triangle is kept: every product and sum visits an off-diagonal pair once.
 #[derive(Clone, Debug, Default)]
 struct Nonzeros {
-    /// `(i, j, M_ij)` for every nonzero of `M` (both triangles).
-    matrix: Vec<(u32, u32, f64)>,
+    /// `(i, M_ii)` for every nonzero of the diagonal.
+    diagonal: Vec<(u32, f64)>,
+    /// `(i, j, 2 M_ij)` for every nonzero above the diagonal (`i < j`): the pair's share of
+    /// `w^T M w`.
+    off_diagonal: Vec<(u32, u32, f64)>,
     /// `(i, g_i)` for every nonzero of `g`.
     linear: Vec<(u32, f64)>,
     /// Indices where the gradient can be nonzero (rows of `M` or `g` with a nonzero), sorted.
@@ -63,11 +67,18 @@ impl LocalQuadratic {
     fn nonzeros(&self) -> &Nonzeros {
         self.sparse.get_or_init(|| {
             let n = self.len;
-            // Sized once (a cold start compresses every form of two problems): the matrix's
-            // count first, and room for every index, so that `set_linear` never reallocates.
-            let count = self.matrix.iter().filter(|&&m| m != 0.0).count();
+            // Sized once (a cold start compresses every form of two problems): the upper
+            // triangle's count first, and room for every index, so that `set_linear` never
+            // reallocates.
+            let above = (0..n)
+                .map(|i| {
+                    let row = &self.matrix[i * n + i + 1..(i + 1) * n];
+                    row.iter().filter(|&&m| m != 0.0).count()
+                })
+                .sum();
             let mut out = Nonzeros {
-                matrix: Vec::with_capacity(count),
+                diagonal: Vec::with_capacity(n),
+                off_diagonal: Vec::with_capacity(above),
                 linear: Vec::with_capacity(n),
                 active: Vec::with_capacity(n),
             };
@@ -79,13 +90,15 @@ impl LocalQuadratic {
                 if g != 0.0 {
                     out.linear.push((i as u32, g));
                 }
-                let before = out.matrix.len();
-                for (j, &m) in row.iter().enumerate() {
+                if row[i] != 0.0 {
+                    out.diagonal.push((i as u32, row[i]));
+                }
+                for (j, &m) in row.iter().enumerate().skip(i + 1) {
                     if m != 0.0 {
-                        out.matrix.push((i as u32, j as u32, m));
+                        out.off_diagonal.push((i as u32, j as u32, 2.0 * m));
                     }
                 }
-                if g != 0.0 || out.matrix.len() > before {
+                if g != 0.0 || row.iter().any(|&m| m != 0.0) {
                     out.active.push(i as u32);
                 }
             }
@@ -96,12 +109,22 @@ impl LocalQuadratic {
     /// The gradient on the window (`2 M w + g`) into `out` (window length, zeroed here).
     fn window_gradient(&self, w: &[f64], out: &mut [f64]) {
         out.fill(0.0);
+        self.add_window_gradient(w, 1.0, out);
+    }
+
+    /// `out += scale (2 M w + g)` on the window (`out` of the window's length).
+    fn add_window_gradient(&self, w: &[f64], scale: f64, out: &mut [f64]) {
         let nz = self.nonzeros();
-        for &(i, j, m) in &nz.matrix {
-            out[i as usize] += 2.0 * m * w[j as usize];
+        for &(i, m) in &nz.diagonal {
+            out[i as usize] += 2.0 * scale * m * w[i as usize];
+        }
+        for &(i, j, m) in &nz.off_diagonal {
+            let (i, j) = (i as usize, j as usize);
+            out[i] += scale * m * w[j];
+            out[j] += scale * m * w[i];
         }
         for &(i, g) in &nz.linear {
-            out[i as usize] += g;
+            out[i as usize] += scale * g;
         }
     }
 
@@ -232,7 +255,7 @@ impl LocalQuadratic {
         // Four interleaved partial sums: one running sum would be a chain of dependent
         // additions (the objective and the constraints are evaluated at every trial point).
         let mut sums = [0.0; 4];
-        let terms = nz.matrix.chunks_exact(4);
+        let terms = nz.off_diagonal.chunks_exact(4);
         let rest: f64 = terms
             .remainder()
             .iter()
@@ -243,8 +266,13 @@ impl LocalQuadratic {
                 *sum += m * w[i as usize] * w[j as usize];
             }
         }
+        let diagonal: f64 = nz
+            .diagonal
+            .iter()
+            .map(|&(i, m)| m * w[i as usize] * w[i as usize])
+            .sum();
         let linear: f64 = nz.linear.iter().map(|&(i, g)| g * w[i as usize]).sum();
-        self.constant + ((sums[0] + sums[2]) + (sums[1] + sums[3])) + rest + linear
+        self.constant + ((sums[0] + sums[2]) + (sums[1] + sums[3])) + rest + diagonal + linear
     }
 
     /// `grad q(x) . d`, the first-order change of `q` along `d` (full-length vectors).
@@ -252,8 +280,12 @@ impl LocalQuadratic {
         let (w, dw) = (self.window(x), self.window(d));
         let nz = self.nonzeros();
         let mut total = 0.0;
-        for &(i, j, m) in &nz.matrix {
-            total += 2.0 * m * w[j as usize] * dw[i as usize];
+        for &(i, m) in &nz.diagonal {
+            total += 2.0 * m * w[i as usize] * dw[i as usize];
+        }
+        for &(i, j, m) in &nz.off_diagonal {
+            let (i, j) = (i as usize, j as usize);
+            total += m * (w[j] * dw[i] + w[i] * dw[j]);
         }
         for &(i, g) in &nz.linear {
             total += g * dw[i as usize];
@@ -264,14 +296,7 @@ impl LocalQuadratic {
     /// `out[offset + i] += scale * (grad q)_i`, the gradient written into a full-length vector.
     pub fn add_gradient(&self, x: &[f64], scale: f64, out: &mut [f64]) {
         let w = self.window(x);
-        let nz = self.nonzeros();
-        let out = &mut out[self.offset..self.offset + self.len];
-        for &(i, j, m) in &nz.matrix {
-            out[i as usize] += 2.0 * scale * m * w[j as usize];
-        }
-        for &(i, g) in &nz.linear {
-            out[i as usize] += scale * g;
-        }
+        self.add_window_gradient(w, scale, &mut out[self.offset..self.offset + self.len]);
     }
 
     /// `row[offset - start + i] += scale * (grad q)_i`: the gradient into a row window that
@@ -279,14 +304,8 @@ impl LocalQuadratic {
     pub fn add_gradient_to_window(&self, x: &[f64], scale: f64, start: usize, row: &mut [f64]) {
         debug_assert!(self.offset >= start && self.offset + self.len <= start + row.len());
         let w = self.window(x);
-        let nz = self.nonzeros();
-        let row = &mut row[self.offset - start..];
-        for &(i, j, m) in &nz.matrix {
-            row[i as usize] += 2.0 * scale * m * w[j as usize];
-        }
-        for &(i, g) in &nz.linear {
-            row[i as usize] += scale * g;
-        }
+        let row = &mut row[self.offset - start..self.offset - start + self.len];
+        self.add_window_gradient(w, scale, row);
     }
 
     /// `hess += scale * grad q grad q^T` on the window (the Gauss-Newton part of the Hessian
@@ -312,12 +331,15 @@ impl LocalQuadratic {
 
     /// `hess[offset.., offset..] += scale * 2 M`.
     pub fn add_hessian(&self, scale: f64, hess: &mut impl SymmetricSink) {
-        for &(i, j, m) in &self.nonzeros().matrix {
-            hess.add_entry(
-                self.offset + i as usize,
-                self.offset + j as usize,
-                2.0 * scale * m,
-            );
+        let nz = self.nonzeros();
+        for &(i, m) in &nz.diagonal {
+            let i = self.offset + i as usize;
+            hess.add_entry(i, i, 2.0 * scale * m);
+        }
+        for &(i, j, m) in &nz.off_diagonal {
+            let (i, j) = (self.offset + i as usize, self.offset + j as usize);
+            hess.add_entry(i, j, scale * m);
+            hess.add_entry(j, i, scale * m);
         }
     }
 }
