@@ -10,7 +10,10 @@
 //!   block tridiagonal (`T_jj = 1/w_j + 1/w_{j-1}`, `T_{j,j-1} = -1/w_{j-1}`). The system
 //!   `[[B, A^T, G^T], [A, 0, 0], [G, 0, -T]]`, every unknown placed at the middle of the
 //!   columns it touches, is a band whose width does not grow with the number of segments; it
-//!   is factored by [`BandLu`] with partial pivoting (the matrix is indefinite).
+//!   is symmetric and indefinite, factored as `L D L^T` in that order without pivoting
+//!   ([`BandLu::factor_symmetric`]: a constraint row's pivot is `-sum a_j^2 / d_j` over the
+//!   half of its window placed before it), checked by its first solve's residual, with
+//!   [`BandLu`]'s LU with partial pivoting the fallback.
 //!
 //! The gauge (method note 3.2) can be a whole orbit, a dense row. The normal equations
 //! border it onto the band (a Schur complement). The KKT system is factored with a local

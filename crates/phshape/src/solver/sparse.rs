@@ -6,8 +6,10 @@
 //! * [`SymmetricBand`]: a symmetric matrix with `b` sub-diagonals, lower band stored, and
 //!   [`BandCholesky`], its `L L^T` factorization in `O(n b^2)`.
 //! * [`BandLu`]: a general band matrix and its LU factorization with partial pivoting
-//!   (LAPACK's `gbtf2` scheme: pivoting widens the upper band by `kl`), for indefinite KKT
-//!   systems.
+//!   (LAPACK's `gbtf2` scheme: pivoting widens the upper band by `kl`); for the symmetric
+//!   indefinite KKT systems, first `L D L^T` without pivoting
+//!   ([`BandLu::factor_symmetric`]), checked by its first solve's residual, the LU its
+//!   fallback.
 //!
 //! Every buffer is sized once and reused: no method allocates after construction unless a
 //! larger shape is asked for.
@@ -623,9 +625,10 @@ impl BandLu {
 
     /// Factors a symmetric matrix (`kl = ku`, entries added to both triangles) as
     /// `A = L D L^T` without pivoting, from the upper triangle; the first solve checks its
-    /// residual against `A`, still in the band storage. A refused pivot
-    /// ([`SYMMETRIC_PIVOT`]) or residual ([`SYMMETRIC_RESIDUAL`]) falls back to
-    /// [`Self::factor`]'s LU with partial pivoting. `false` if that fails too.
+    /// residual against `A`, still in the band storage. A pivot below `1e-10` of its
+    /// column's largest entry, or a first solve whose residual exceeds
+    /// `1e-11 (|A| |x| + |b|)`, falls back to [`Self::factor`]'s LU with partial pivoting.
+    /// `false` if that fails too.
     ///
     /// For the KKT systems of the solver, `[W A^T; A 0]` in an order that puts each
     /// constraint row after the first half of its window, the diagonal of a row's pivot is
