@@ -631,8 +631,8 @@ impl BandLu {
     /// `false` if that fails too.
     ///
     /// For the KKT systems of the solver, `[W A^T; A 0]` in an order that puts each
-    /// constraint row after the first half of its window, the diagonal of a row's pivot is
-    /// `-sum a_j^2 / d_j` over the unknowns eliminated before it, and a symmetric band of
+    /// constraint row after the first half of its window, a row's pivot is
+    /// `-sum a_j^2 / d_j` over the unknowns eliminated before it; a symmetric band of
     /// half-width `b` costs `n b^2 / 2` multiply-adds against the LU's `2 n b^2` (its fill
     /// doubles the upper band), and its solves `2 n b` against `3 n b`.
     ///
