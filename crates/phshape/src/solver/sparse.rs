@@ -444,10 +444,14 @@ pub struct BandLu {
     permuted: Vec<f64>,
 }
 
-/// `t = (t - s0 u0) - s1 u1`, elementwise, for slices of one length. (Not inlined: as
-/// arguments the slices are known not to overlap, and the loop vectorizes without the
-/// run-time overlap checks that cost more than the short columns of N = 3.)
-#[inline(never)]
+/// Whether the first entry of a column (its pivot, the rest below it) passes
+/// [`SYMMETRIC_PIVOT`].
+fn acceptable_pivot(column: &[f64]) -> bool {
+    let largest = column.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    column[0].abs() > SYMMETRIC_PIVOT * largest && column[0].is_finite()
+}
+
+/// `t = (t - s0 u0) - s1 u1`, elementwise, for slices of one length.
 fn subtract_two_products(target: &mut [f64], (s0, u0): (f64, &[f64]), (s1, u1): (f64, &[f64])) {
     let len = target.len();
     let (u0, u1) = (&u0[..len], &u1[..len]);
@@ -685,12 +689,10 @@ impl BandLu {
             let len = self.extent[j] - j;
             let (head, tail) = self.ldl.split_at_mut((j + 1) * stride);
             let column = &mut head[j * stride..=j * stride + len];
-            let d = column[0];
-            let largest = column.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            if !(d.abs() > SYMMETRIC_PIVOT * largest && d.is_finite()) {
+            if !acceptable_pivot(column) {
                 return self.factor();
             }
-            let inverse = 1.0 / d;
+            let inverse = 1.0 / column[0];
             for c in 1..=len {
                 let uc = column[c];
                 if uc == 0.0 {
@@ -722,15 +724,11 @@ impl BandLu {
         let n = self.n;
         self.extent.iter_mut().for_each(|e| *e = n - 1);
         let ldl = &mut self.ldl[..n * n];
-        let pivot_ok = |column: &[f64]| {
-            let largest = column.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            column[0].abs() > SYMMETRIC_PIVOT * largest && column[0].is_finite()
-        };
         let mut j = 0;
         while j < n {
             let (head, tail) = ldl.split_at_mut((j + 1) * n);
             let first = &mut head[j * n..(j + 1) * n - j];
-            if !pivot_ok(first) {
+            if !acceptable_pivot(first) {
                 return self.factor();
             }
             let inverse_first = 1.0 / first[0];
@@ -746,7 +744,7 @@ impl BandLu {
                     *t -= s * u;
                 }
             }
-            if !pivot_ok(second) {
+            if !acceptable_pivot(second) {
                 return self.factor();
             }
             let inverse_second = 1.0 / second[0];
@@ -1078,10 +1076,6 @@ mod tests {
     fn the_symmetric_factorization_solves_indefinite_kkt_systems() {
         for (n, seed) in [(1, 21), (7, 22), (40, 23), (121, 24)] {
             let (mut lu, dense) = interleaved_kkt(n, seed);
-            if n == 1 {
-                lu.add(0, 0, 2.0);
-            }
-            let dense = if n == 1 { lu_dense_of(&lu, n) } else { dense };
             assert!(lu.factor_symmetric(&[]), "n={n}");
             assert!(lu.symmetric, "n={n}: refused");
             let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.9).sin() + 0.5).collect();
@@ -1101,10 +1095,6 @@ mod tests {
             }
             assert!(lu.symmetric && lu.checked, "n={n}: fell back");
         }
-    }
-
-    fn lu_dense_of(lu: &BandLu, n: usize) -> DMatrix<f64> {
-        DMatrix::from_fn(n, n, |i, j| lu.data[lu.at(i, j)])
     }
 
     /// A zero leading pivot is refused before any solve, a tiny one (multipliers of `1e9`)
