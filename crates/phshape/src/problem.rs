@@ -994,7 +994,7 @@ impl Problem for ReconstructionProblem {
 
     /// The markers' Gauss-Newton Hessian, without their residuals' curvature
     /// `sum_l s_l hess g_l` (weight `1 / sigma^2`): at a start that did not see the markers
-    /// (the seed of a cold start, the previous frame's solution) the residuals are mostly
+    /// (a cold start's guess, the previous frame's solution) the residuals are mostly
     /// what the solve removes, and the solution's misfit is unknown. With the start's
     /// residuals the first step of an exact tracked N = 3 vision frame went from 0.015 to
     /// 0.047 away from the solution. The IMU residuals are linear in `x`: their

@@ -195,11 +195,6 @@ pub struct Reconstruction {
 /// stay within 15 times (a position-only S curve, which wiggles to meet its knots), artefacts
 /// are above 10^6 times.
 const BRANCH_ENERGY_FACTOR: f64 = 50.0;
-/// The noise-aware estimate's seed (the tangent-only solve of a cold start with markers)
-/// stops once a full Newton step moves no knot by more than this share of the marker noise
-/// ([`SolverOptions::shape_tolerance`]): it only starts the estimate, whose markers move the
-/// knots by about the noise. Cold starts at N = 25-100 took 5-6 iterations, now 3-5.
-const SEED_SHAPE_SHARE: f64 = 0.1;
 /// Alternative starts tried when the smooth start does not converge.
 const RESTARTS: usize = 8;
 /// Alternative starts tried at least, once one has converged, to compare energies.
@@ -333,8 +328,9 @@ fn run_stage(
 /// default) only the lengths are hard; every seen marker (its position relative to the anchor)
 /// and every tangent is a residual weighted by its noise, with eq. 13 as the prior.
 ///
-/// The start is the tangent-only solution for the measured tangents, or for tangents
-/// estimated at the anchor and the seen knots; without either, the robust Appendix A/B guess.
+/// The start follows the measured tangents, or tangents estimated at the anchor and the seen
+/// knots: for exact constraints the tangent-only solution, for the noise-aware estimate the
+/// initial guess along them; without either, the robust Appendix A/B guess.
 /// Solutions with loops are rejected in favour of other branches (see `docs/method-notes.md`).
 ///
 /// `Err` for input that cannot be posed (see [`Error`]); a solve that does not converge or
@@ -437,8 +433,13 @@ fn fit(
 
     let mut iterations = 0;
     let mut history = Vec::new();
-    // A curved start: the tangent-only solution for the measured tangents, or for tangents
-    // estimated from the seen knots when there are none.
+    // A curved start for the measured tangents, or for tangents estimated from the seen
+    // knots when there are none: for exact constraints the tangent-only solution (whose
+    // energy then tells a plausible solution branch from a loop), for the noise-aware
+    // estimate the initial guess along those tangents itself. The estimate's markers move
+    // the knots by about the noise from any such start, and its solve from the guess took
+    // as many iterations as the seed's and its own together, or fewer (cold N = 3 vision 9
+    // -> 8, fusion 7 -> 6, P23 6 -> 5; `docs/performance.md`).
     let tangents_only = Selection {
         positions: false,
         tangents: true,
@@ -472,24 +473,13 @@ fn fit(
     };
     let smooth_start = match (warm, tangent_source) {
         (Some(x), _) => x,
+        (None, Some(source)) if has_positions && !exact => {
+            initial_guess(layout, &source, unit_mm, tangents_only)
+        }
         (None, Some(source)) if has_positions => {
             let guess = initial_guess(layout, &source, unit_mm, tangents_only);
-            let mut problem =
-                build_problem(layout, &source, unit_mm, tangents_only, &Estimator::Exact);
-            // For the noise-aware estimate this solve only seeds the next one: the solver
-            // may take its faster steps.
-            problem.branch_sensitive = exact;
-            // ... and it need not be converged further than a share of the marker noise.
-            let seed_options = match &options.estimator {
-                Estimator::NoiseAware(noise) => SolverOptions {
-                    shape_tolerance: solver_options
-                        .shape_tolerance
-                        .max(SEED_SHAPE_SHARE * noise.sigma_position_mm / unit_mm),
-                    ..solver_options.clone()
-                },
-                Estimator::Exact => solver_options.clone(),
-            };
-            let stage = solve_stage(problem, &guess, &seed_options);
+            let problem = build_problem(layout, &source, unit_mm, tangents_only, &Estimator::Exact);
+            let stage = solve_stage(problem, &guess, &solver_options);
             iterations += stage.report.iterations;
             history.extend(stage.history);
             if stage.report.termination == Termination::Converged {

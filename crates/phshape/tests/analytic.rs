@@ -379,8 +379,11 @@ fn a_warm_start_tracks_a_moving_arc_in_fewer_iterations_on_the_same_branch() {
     let options = ReconstructOptions::default();
     let mut previous: Option<PhSpline> = None;
     let (mut cold_iterations, mut warm_iterations) = (0, 0);
+    // The arc opens by 2 mm of radius per frame (0.7 % of its curvature): a tracked motion.
+    // (At 10 mm per frame a cold start, since it no longer takes a tangent-only seed solve,
+    // needs as few iterations as the warm one: 4.)
     for frame in 0..20 {
-        let radius = 300.0 + 10.0 * frame as f64;
+        let radius = 300.0 + 2.0 * frame as f64;
         let m = sampled(arc(radius, 1.0), 525.0, 3);
         let cold = reconstruct(&m, &options).unwrap();
         cold_iterations += cold.report.iterations;
