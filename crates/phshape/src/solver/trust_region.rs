@@ -133,7 +133,8 @@ pub struct SolverWorkspace {
     fast_steps: bool,
     /// Shifted Newton steps in a row that were short ([`SHIFTED_MIN_SHARE`]).
     short_shifted: usize,
-    /// Whether the last tangential step was the full Newton step (inside the radius).
+    /// Whether the last tangential step was the full Newton step (inside the radius);
+    /// `vectors.product` then holds `W t`.
     newton_full: bool,
     /// The trust radius of the last solve's final iteration (0 before any solve).
     last_radius: f64,
@@ -844,7 +845,15 @@ pub fn solve<P: Problem>(
             .map(|(jd, c)| (c + jd).powi(2))
             .sum::<f64>()
             .sqrt();
-        ws.hessian.mul_vec(&vec.d, &mut vec.product);
+        if ws.newton_full {
+            // `W d = W v + W t`: `linear - gradient` is `W v`, and the full Newton step left
+            // `W t` in `product`.
+            for ((p, l), g) in vec.product.iter_mut().zip(&vec.linear).zip(&ws.gradient) {
+                *p += l - g;
+            }
+        } else {
+            ws.hessian.mul_vec(&vec.d, &mut vec.product);
+        }
         let quadratic = dot(&ws.gradient, &vec.d) + 0.5 * dot(&vec.d, &vec.product);
         let feasibility_gain = norm_c - linearized;
         if feasibility_gain > 1e-14 * norm_c.max(1e-300) {
