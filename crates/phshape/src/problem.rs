@@ -298,6 +298,21 @@ struct Markers {
     links: Vec<(usize, [LocalQuadratic; 3])>,
     /// The residuals per link and coordinate, then their weighted suffix sums.
     scratch: RefCell<Vec<f64>>,
+    /// The links' values at the last point they were evaluated at.
+    values: RefCell<LinkValues>,
+}
+
+/// The link values `g_l(x)` per link and coordinate, and the window of `x` they were
+/// evaluated on (`window`: the links' columns). A solve asks for them at a trial point (its
+/// objective), then, once the step is accepted, at the same point for the gradient and the
+/// Hessian: each form is evaluated once per point. The targets are not part of it (a tracked
+/// frame's new targets keep the values).
+#[derive(Clone, Debug, Default)]
+struct LinkValues {
+    values: Vec<f64>,
+    /// `x[window]` when `values` were computed; empty: none are.
+    at: Vec<f64>,
+    window: std::ops::Range<usize>,
 }
 
 impl Markers {
@@ -315,6 +330,7 @@ impl Markers {
             axes,
             links: Vec::new(),
             scratch: RefCell::new(Vec::new()),
+            values: RefCell::new(LinkValues::default()),
         };
         markers.relink();
         markers
@@ -337,6 +353,17 @@ impl Markers {
             }
         }
         self.scratch.borrow_mut().resize(self.links.len() * 3, 0.0);
+        let first = self.links.iter().map(|(_, f)| f[0].offset()).min();
+        let end = self
+            .links
+            .iter()
+            .map(|(_, f)| f[0].offset() + f[0].len())
+            .max();
+        let values = self.values.get_mut();
+        values.window = first.unwrap_or(0)..end.unwrap_or(0);
+        values.values.resize(self.links.len() * 3, 0.0);
+        values.at.clear();
+        values.at.reserve(values.window.len());
     }
 
     /// The positions of `frame`'s markers (the same seen knots) as the targets.
@@ -356,11 +383,23 @@ impl Markers {
     /// The residuals at `x` into `r` (row `axes * l + a`); returns `sum |r|^2`.
     fn residuals(&self, x: &[f64], r: &mut [f64]) -> f64 {
         let a = self.axes;
+        let mut cache = self.values.borrow_mut();
+        let LinkValues { values, at, window } = &mut *cache;
+        let seen = &x[window.clone()];
+        if at.is_empty() || at.as_slice() != seen {
+            for (l, (_, forms)) in self.links.iter().enumerate() {
+                for axis in 0..a {
+                    values[a * l + axis] = forms[axis].value(x);
+                }
+            }
+            at.clear();
+            at.extend_from_slice(seen);
+        }
         let mut position = [0.0; 3];
         let mut total = 0.0;
-        for (l, (j, forms)) in self.links.iter().enumerate() {
+        for (l, (j, _)) in self.links.iter().enumerate() {
             for axis in 0..a {
-                position[axis] += forms[axis].value(x);
+                position[axis] += values[a * l + axis];
                 let residual = position[axis] - self.targets[*j][axis];
                 r[a * l + axis] = residual;
                 total += residual * residual;
@@ -1185,6 +1224,41 @@ mod tests {
             m = m.with_tangent(k, t).unwrap();
         }
         m
+    }
+
+    /// The markers' link values are kept for the last point: alternating points, a point
+    /// that differs in one coordinate of the links' window and new targets (a tracked
+    /// frame) give the objective and gradient of a problem evaluated there first.
+    #[test]
+    fn kept_marker_values_follow_the_point_and_the_targets() {
+        let layout = spatial(3);
+        let build = |m: &Measurements| {
+            ReconstructionProblem::map(layout, m, 1.0, ALL_SENSORS, &NoiseModel::default())
+        };
+        let m = measurements(3, false, 5);
+        let mut problem = build(&m);
+        let n = problem.num_variables();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+        let x: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let mut y = x.clone();
+        y[5] += 1e-3;
+        let agree = |problem: &ReconstructionProblem, fresh: &ReconstructionProblem, x: &[f64]| {
+            assert_eq!(problem.objective(x), fresh.objective(x));
+            let (mut g, mut h) = (vec![0.0; n], vec![0.0; n]);
+            problem.objective_gradient(x, &mut g);
+            fresh.objective_gradient(x, &mut h);
+            assert_eq!(g, h);
+        };
+        for point in [&x, &y, &y, &x] {
+            agree(&problem, &build(&m), point);
+        }
+        assert_ne!(problem.objective(&x), problem.objective(&y));
+        let moved = m
+            .with_position(1, Vector3::new(0.8, 0.3, -0.2))
+            .and_then(|m| m.with_position(3, Vector3::new(2.5, -0.4, 0.6)))
+            .unwrap();
+        problem.retarget(&moved, 1.0);
+        agree(&problem, &build(&moved), &x);
     }
 
     #[test]
