@@ -692,8 +692,7 @@ impl LiftedKkt {
                 );
                 continue;
             }
-            for i in j..(j + hb + 1).min(n) {
-                let v = w.band.get(i, j);
+            for (i, &v) in (j..).zip(w.band.column(j)) {
                 if v != 0.0 && !self.eliminated[i] {
                     self.lu.add(pos[i], pos[j], v);
                     if i != j {

@@ -266,6 +266,12 @@ impl SymmetricBand {
         }
     }
 
+    /// Column `j` on and below the diagonal: entries `(j, j), (j + 1, j), ..` within the band.
+    pub fn column(&self, j: usize) -> &[f64] {
+        let len = self.bandwidth.min(self.n - 1 - j);
+        &self.data[j * (self.bandwidth + 1)..=j * (self.bandwidth + 1) + len]
+    }
+
     /// Adds `value` at `(i, j)` and, by symmetry, `(j, i)`, for `i >= j`.
     pub fn add_lower(&mut self, i: usize, j: usize, value: f64) {
         let k = self.index(i, j);
@@ -945,6 +951,10 @@ mod tests {
             let m = random_band(n, b, n as u64);
             let dense = m.to_dense();
             assert_eq!(dense, dense.transpose());
+            for j in 0..n {
+                let below: Vec<f64> = (j..(j + b + 1).min(n)).map(|i| dense[(i, j)]).collect();
+                assert_eq!(m.column(j), below.as_slice(), "n={n} b={b} column {j}");
+            }
             let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
             let mut out = vec![0.0; n];
             m.mul_vec_add(&x, 1.5, &mut out);
