@@ -353,12 +353,9 @@ impl Markers {
             }
         }
         self.scratch.borrow_mut().resize(self.links.len() * 3, 0.0);
-        let first = self.links.iter().map(|(_, f)| f[0].offset()).min();
-        let end = self
-            .links
-            .iter()
-            .map(|(_, f)| f[0].offset() + f[0].len())
-            .max();
+        let forms = || self.links.iter().flat_map(|(_, forms)| forms.iter());
+        let first = forms().map(LocalQuadratic::offset).min();
+        let end = forms().map(|f| f.offset() + f.len()).max();
         let values = self.values.get_mut();
         values.window = first.unwrap_or(0)..end.unwrap_or(0);
         values.values.resize(self.links.len() * 3, 0.0);

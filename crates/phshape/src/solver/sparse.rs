@@ -267,7 +267,11 @@ impl SymmetricBand {
     }
 
     /// Column `j` on and below the diagonal: entries `(j, j), (j + 1, j), ..` within the band.
+    ///
+    /// # Panics
+    /// If `j` is not below the dimension.
     pub fn column(&self, j: usize) -> &[f64] {
+        assert!(j < self.n, "column {j} of a {0} x {0} matrix", self.n);
         let len = self.bandwidth.min(self.n - 1 - j);
         &self.data[j * (self.bandwidth + 1)..=j * (self.bandwidth + 1) + len]
     }
