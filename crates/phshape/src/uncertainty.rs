@@ -32,10 +32,30 @@ const DIFFERENCE_STEP: f64 = 1e-6;
 
 /// An orthonormal basis of the null space of `a` (`rows x n`), as the columns of an
 /// `n x (n - rank)` matrix.
+///
+/// The rank is decided on the eigenvalues of `a^T a` ([`NULL_SPACE_TOLERANCE`]). When `a`
+/// has full row rank with room to spare, the basis comes from the Householder QR of `a^T`
+/// instead (the last `n - rows` columns of its full `Q`), a fraction of the eigenvalue
+/// decomposition's cost: `sigma_min >= 1 / |R^{-1}|_F` and `sigma_max <= |R|_F` certify that
+/// every eigenvalue `sigma^2` of `a^T a` but the null ones exceeds the tolerance, so both
+/// give the same space.
 pub(crate) fn null_space_basis(a: &DMatrix<f64>) -> DMatrix<f64> {
-    let n = a.ncols();
-    if a.nrows() == 0 {
+    let (rows, n) = a.shape();
+    if rows == 0 {
         return DMatrix::identity(n, n);
+    }
+    if rows < n {
+        let qr = a.transpose().qr();
+        let r = qr.r();
+        let certified = r
+            .clone()
+            .try_inverse()
+            .is_some_and(|inverse| 1.0 / inverse.norm() > NULL_SPACE_TOLERANCE.sqrt() * r.norm());
+        if certified {
+            let mut q_transpose = DMatrix::identity(n, n);
+            qr.q_tr_mul(&mut q_transpose);
+            return q_transpose.rows(rows, n - rows).transpose();
+        }
     }
     let eigen = SymmetricEigen::new(a.tr_mul(a));
     let largest = eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
@@ -51,6 +71,18 @@ fn positive_definite_on(h: &DMatrix<f64>, z: &DMatrix<f64>) -> bool {
     let eigen = SymmetricEigen::new((&reduced + reduced.transpose()) * 0.5);
     let largest = eigen.eigenvalues.amax();
     eigen.eigenvalues.min() > INFORMATION_FLOOR * largest && largest.is_finite()
+}
+
+/// `Z (Z^T H Z)^{-1} Z^T` from a Cholesky factorization of the reduced matrix `M`, when it
+/// certifies what the eigenvalue path ([`positive_definite_on`], [`reduced_inverse`]) would
+/// find: `M` positive definite with `lambda_min >= 1 / |M^{-1}|_F` above
+/// [`INFORMATION_FLOOR`] times `|M|_F >= lambda_max`, so that no eigenvalue is floored and
+/// the two give the same covariance. `None` otherwise.
+fn certified_reduced_inverse(h: &DMatrix<f64>, z: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let reduced = z.tr_mul(&(h * z));
+    let reduced = (&reduced + reduced.transpose()) * 0.5;
+    let inverse = reduced.clone().cholesky()?.inverse();
+    (1.0 / inverse.norm() > INFORMATION_FLOOR * reduced.norm()).then(|| z * inverse * z.transpose())
 }
 
 /// `(Z^T H Z)^{-1}` mapped back, `Z (Z^T H Z)^{-1} Z^T`, with the eigenvalues of the reduced
@@ -109,16 +141,19 @@ impl Posterior {
         let mut structured = problem.hessian_pattern();
         problem.lagrangian_hessian(x, multipliers, &mut structured);
         let mut hessian = structured.to_dense();
-        if !positive_definite_on(&hessian, &z) {
-            problem.gauss_newton_hessian(x, &mut structured);
-            hessian = structured.to_dense();
-        }
+        let covariance = certified_reduced_inverse(&hessian, &z).unwrap_or_else(|| {
+            if !positive_definite_on(&hessian, &z) {
+                problem.gauss_newton_hessian(x, &mut structured);
+                hessian = structured.to_dense();
+            }
+            reduced_inverse(&hessian, &z)
+        });
         Self {
             layout: problem.layout(),
             unit_mm,
             base_mm,
             x: x.to_vec(),
-            covariance: reduced_inverse(&hessian, &z),
+            covariance,
         }
     }
 
@@ -210,6 +245,16 @@ mod tests {
         assert_eq!(z.ncols(), 2);
         assert!((&a * &z).amax() < 1e-12);
         assert!((z.tr_mul(&z) - DMatrix::identity(2, 2)).amax() < 1e-12);
+        // Rows that are (nearly) equal: the rank is decided on the eigenvalues.
+        for gap in [0.0, 1e-7] {
+            let mut twice =
+                DMatrix::from_row_slice(2, 4, &[1.0, 2.0, 0.0, -1.0, 1.0, 2.0, 0.0, -1.0]);
+            twice[(1, 2)] = gap;
+            let z = null_space_basis(&twice);
+            assert_eq!(z.ncols(), 3, "gap {gap}");
+            assert!((z.tr_mul(&z) - DMatrix::identity(3, 3)).amax() < 1e-12);
+            assert!((&twice * &z).amax() < 1e-6, "gap {gap}");
+        }
     }
 
     #[test]
@@ -226,5 +271,18 @@ mod tests {
         let block = kkt.try_inverse().unwrap().view((0, 0), (3, 3)).into_owned();
         assert!((&sigma - &block).amax() < 1e-12, "{sigma} vs {block}");
         assert!((&a * &sigma).amax() < 1e-12);
+        // The Cholesky path certifies this well-posed case and agrees.
+        let z = null_space_basis(&a);
+        let certified = certified_reduced_inverse(&h, &z).expect("well conditioned");
+        assert!(
+            (&certified - &block).amax() < 1e-12,
+            "{certified} vs {block}"
+        );
+        // Indefinite on the plane, or nearly singular there: left to the eigenvalue path.
+        let indefinite = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, -2.0, 1.0]));
+        assert!(certified_reduced_inverse(&indefinite, &z).is_none());
+        let v = nalgebra::DVector::from_vec(vec![1.0, -1.0, 0.0]);
+        let flat = &v * v.transpose() + DMatrix::identity(3, 3) * 1e-14;
+        assert!(certified_reduced_inverse(&flat, &z).is_none());
     }
 }
