@@ -65,39 +65,36 @@ pub(crate) fn null_space_basis(a: &DMatrix<f64>) -> DMatrix<f64> {
     DMatrix::from_fn(n, columns.len(), |r, c| eigen.eigenvectors[(r, columns[c])])
 }
 
-/// Whether `Z^T H Z` is positive definite (its smallest eigenvalue above the floor).
-fn positive_definite_on(h: &DMatrix<f64>, z: &DMatrix<f64>) -> bool {
+/// `M = Z^T H Z`, symmetrized: the Hessian on the tangent space of the constraints.
+fn reduced_matrix(h: &DMatrix<f64>, z: &DMatrix<f64>) -> DMatrix<f64> {
     let reduced = z.tr_mul(&(h * z));
-    let eigen = SymmetricEigen::new((&reduced + reduced.transpose()) * 0.5);
+    (&reduced + reduced.transpose()) * 0.5
+}
+
+/// Whether `M` is positive definite (its smallest eigenvalue above the floor).
+fn positive_definite(reduced: &DMatrix<f64>) -> bool {
+    let eigen = SymmetricEigen::new(reduced.clone());
     let largest = eigen.eigenvalues.amax();
     eigen.eigenvalues.min() > INFORMATION_FLOOR * largest && largest.is_finite()
 }
 
-/// `Z (Z^T H Z)^{-1} Z^T` from a Cholesky factorization of the reduced matrix `M`, when it
-/// certifies what the eigenvalue path ([`positive_definite_on`], [`reduced_inverse`]) would
-/// find: `M` positive definite with `lambda_min >= 1 / |M^{-1}|_F` above
-/// [`INFORMATION_FLOOR`] times `|M|_F >= lambda_max`, so that no eigenvalue is floored and
-/// the two give the same covariance. `None` otherwise.
-fn certified_reduced_inverse(h: &DMatrix<f64>, z: &DMatrix<f64>) -> Option<DMatrix<f64>> {
-    let reduced = z.tr_mul(&(h * z));
-    let reduced = (&reduced + reduced.transpose()) * 0.5;
+/// `M^{-1}` from a Cholesky factorization, when it certifies what the eigenvalue path
+/// ([`positive_definite`], [`floored_inverse`]) would find: `M` positive definite with
+/// `lambda_min >= 1 / |M^{-1}|_F` above [`INFORMATION_FLOOR`] times `|M|_F >= lambda_max`,
+/// so that no eigenvalue is floored and the two give the same inverse. `None` otherwise.
+fn certified_inverse(reduced: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     let inverse = reduced.clone().cholesky()?.inverse();
-    (1.0 / inverse.norm() > INFORMATION_FLOOR * reduced.norm()).then(|| z * inverse * z.transpose())
+    (1.0 / inverse.norm() > INFORMATION_FLOOR * reduced.norm()).then_some(inverse)
 }
 
-/// `(Z^T H Z)^{-1}` mapped back, `Z (Z^T H Z)^{-1} Z^T`, with the eigenvalues of the reduced
-/// matrix floored at [`INFORMATION_FLOOR`] times the largest.
-pub(crate) fn reduced_inverse(h: &DMatrix<f64>, z: &DMatrix<f64>) -> DMatrix<f64> {
-    let reduced = z.tr_mul(&(h * z));
-    let reduced = (&reduced + reduced.transpose()) * 0.5;
-    let eigen = SymmetricEigen::new(reduced);
+/// `M^{-1}` with the eigenvalues of `M` floored at [`INFORMATION_FLOOR`] times the largest.
+fn floored_inverse(reduced: &DMatrix<f64>) -> DMatrix<f64> {
+    let eigen = SymmetricEigen::new(reduced.clone());
     let floor = INFORMATION_FLOOR * eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
     let inverse_values = eigen.eigenvalues.map(|v| 1.0 / v.max(floor));
-    let vectors = z * &eigen.eigenvectors;
-    let scaled = DMatrix::from_fn(vectors.nrows(), vectors.ncols(), |r, c| {
-        vectors[(r, c)] * inverse_values[c]
-    });
-    scaled * vectors.transpose()
+    let v = &eigen.eigenvectors;
+    let scaled = DMatrix::from_fn(v.nrows(), v.ncols(), |r, c| v[(r, c)] * inverse_values[c]);
+    scaled * v.transpose()
 }
 
 /// The Gaussian (Laplace) approximation of the posterior of a noise-aware estimate.
@@ -140,14 +137,16 @@ impl Posterior {
         // there, and the Gauss-Newton information (always semidefinite) stands in.
         let mut structured = problem.hessian_pattern();
         problem.lagrangian_hessian(x, multipliers, &mut structured);
-        let mut hessian = structured.to_dense();
-        let covariance = certified_reduced_inverse(&hessian, &z).unwrap_or_else(|| {
-            if !positive_definite_on(&hessian, &z) {
+        let reduced = reduced_matrix(&structured.to_dense(), &z);
+        let inverse = certified_inverse(&reduced).unwrap_or_else(|| {
+            if positive_definite(&reduced) {
+                floored_inverse(&reduced)
+            } else {
                 problem.gauss_newton_hessian(x, &mut structured);
-                hessian = structured.to_dense();
+                floored_inverse(&reduced_matrix(&structured.to_dense(), &z))
             }
-            reduced_inverse(&hessian, &z)
         });
+        let covariance = &z * inverse * z.transpose();
         Self {
             layout: problem.layout(),
             unit_mm,
@@ -263,7 +262,8 @@ mod tests {
         // top-left block of the inverse of the KKT matrix [[H, a^T], [a, 0]].
         let h = DMatrix::from_row_slice(3, 3, &[4.0, 1.0, 0.0, 1.0, 3.0, 0.5, 0.0, 0.5, 2.0]);
         let a = DMatrix::from_row_slice(1, 3, &[1.0, 1.0, 1.0]);
-        let sigma = reduced_inverse(&h, &null_space_basis(&a));
+        let z = null_space_basis(&a);
+        let sigma = &z * floored_inverse(&reduced_matrix(&h, &z)) * z.transpose();
         let mut kkt = DMatrix::zeros(4, 4);
         kkt.view_mut((0, 0), (3, 3)).copy_from(&h);
         kkt.view_mut((3, 0), (1, 3)).copy_from(&a);
@@ -272,17 +272,17 @@ mod tests {
         assert!((&sigma - &block).amax() < 1e-12, "{sigma} vs {block}");
         assert!((&a * &sigma).amax() < 1e-12);
         // The Cholesky path certifies this well-posed case and agrees.
-        let z = null_space_basis(&a);
-        let certified = certified_reduced_inverse(&h, &z).expect("well conditioned");
+        let certified = certified_inverse(&reduced_matrix(&h, &z)).expect("well conditioned");
+        let certified = &z * certified * z.transpose();
         assert!(
             (&certified - &block).amax() < 1e-12,
             "{certified} vs {block}"
         );
         // Indefinite on the plane, or nearly singular there: left to the eigenvalue path.
         let indefinite = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, -2.0, 1.0]));
-        assert!(certified_reduced_inverse(&indefinite, &z).is_none());
+        assert!(certified_inverse(&reduced_matrix(&indefinite, &z)).is_none());
         let v = nalgebra::DVector::from_vec(vec![1.0, -1.0, 0.0]);
         let flat = &v * v.transpose() + DMatrix::identity(3, 3) * 1e-14;
-        assert!(certified_reduced_inverse(&flat, &z).is_none());
+        assert!(certified_inverse(&reduced_matrix(&flat, &z)).is_none());
     }
 }

@@ -682,12 +682,12 @@ impl LiftedKkt {
         let size = self.work.len();
         self.lu.reset(size, self.bandwidth, self.bandwidth);
         let pos = &self.position;
-        let hb = w.band.bandwidth();
         for j in 0..n {
             if self.eliminated[j] {
-                self.pivots[j] = w.band.get(j, j);
+                let column = w.band.column(j);
+                self.pivots[j] = column[0];
                 debug_assert!(
-                    (j + 1..(j + hb + 1).min(n)).all(|i| w.band.get(i, j) == 0.0),
+                    column[1..].iter().all(|&v| v == 0.0),
                     "a diagonal unknown with an off-diagonal Hessian entry"
                 );
                 continue;
