@@ -1094,14 +1094,16 @@ impl Problem for ReconstructionProblem {
     /// added. Between noisy frames most of a step is such a phase (the prior alone decides
     /// it, the knots hardly depend on it), and along a straight line a rotation changes
     /// `|(a_k, b_k)|`, hence the lengths, to second order. The exact estimator keeps `x + d`:
-    /// its path decides its solution branch (as for the gauge orbit).
-    fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) {
+    /// its path decides its solution branch (as for the gauge orbit). Returns the largest
+    /// `|theta_k|`.
+    fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) -> f64 {
         if self.branch_sensitive || self.layout.mode == Mode::Planar {
             for ((o, x), d) in out.iter_mut().zip(x).zip(d) {
                 *o = x + d;
             }
-            return;
+            return 0.0;
         }
+        let mut largest = 0.0f64;
         for ((o, v), s) in out
             .chunks_exact_mut(4)
             .zip(x.chunks_exact(4))
@@ -1115,11 +1117,13 @@ impl Problem for ReconstructionProblem {
             } else {
                 0.0
             };
+            largest = largest.max(theta.abs());
             let (c, sn) = (theta.cos(), theta.sin());
             for i in 0..4 {
                 o[i] = c * v[i] + sn * orbit[i] + (s[i] - theta * orbit[i]);
             }
         }
+        largest
     }
 
     /// The phase rotation's term ([`Self::add_retraction_curvature_to`]), where

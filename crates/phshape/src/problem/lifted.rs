@@ -376,17 +376,18 @@ impl Problem for LiftedProblem {
     }
 
     /// The coefficient problem's retraction on the coefficients, the positions added.
-    fn retract(&self, y: &[f64], d: &[f64], out: &mut [f64]) {
+    fn retract(&self, y: &[f64], d: &[f64], out: &mut [f64]) -> f64 {
         for ((o, y), d) in out.iter_mut().zip(y).zip(d) {
             *o = y + d;
         }
         let s = &mut *self.scratch.borrow_mut();
         self.coefficients(y, &mut s.x);
         self.coefficients(d, &mut s.step);
-        self.inner.retract(&s.x, &s.step, &mut s.retracted);
+        let largest = self.inner.retract(&s.x, &s.step, &mut s.retracted);
         for (&v, &i) in s.retracted.iter().zip(&self.to_y) {
             out[i] = v;
         }
+        largest
     }
 
     /// The coefficient problem's term, on the coefficient blocks (the positions move on a

@@ -111,11 +111,15 @@ pub trait Problem {
         None
     }
     /// The trial point of the step `d` at `x` into `out`: `x + d` (the default), or a point
-    /// that agrees with it to first order and follows the problem's geometry.
-    fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) {
+    /// that agrees with it to first order and follows the problem's geometry. Returns the
+    /// largest angle (radians) by which the curve turns a part of `x` (0 for a straight
+    /// line): the solver cuts a step that turns by more than a radian, where the quadratic
+    /// model of a rotation no longer holds.
+    fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) -> f64 {
         for ((o, x), d) in out.iter_mut().zip(x).zip(d) {
             *o = x + d;
         }
+        0.0
     }
     /// Adds to `hessian` the second-order term that [`Problem::retract`]'s curve adds to the
     /// Lagrangian, given its gradient `G` at `x`: for `R(x, d) = x + d + e(d)` with

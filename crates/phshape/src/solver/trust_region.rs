@@ -72,6 +72,15 @@ const WARM_RADIUS_FLOOR: f64 = 1e-3;
 /// steps (one for the others, and for an accepted step with a poor ratio).
 const SOC_STEPS: usize = 3;
 
+/// The largest angle (radians) a step may turn a part of the unknowns by, through the
+/// problem's retraction ([`Problem::retract`]): the model's `theta^2 / 2` for a rotation's
+/// `1 - cos theta` is 9 % off at one radian, 41 % at two, and grows without bound where the
+/// rotation is periodic. A step that turns further is scaled back to it. Noisy frames at
+/// N = 100 asked for turns of 2-18 radians on their first steps, which the ratio then
+/// rejected; with the cut noisy tracked frames take 2-20 % fewer iterations at N = 25-200
+/// (`docs/performance.md`).
+const MAX_STEP_ROTATION: f64 = 1.0;
+
 /// Vectors of one length, for the steps.
 #[derive(Debug)]
 struct Vectors {
@@ -834,6 +843,21 @@ pub fn solve<P: Problem>(
         for ((d, v), t) in vec.d.iter_mut().zip(&vec.v).zip(&vec.t) {
             *d = v + t;
         }
+        // The trial point, and how far it turns the problem's parts: a step that turns by
+        // more than the model can follow is scaled back along its own direction (a descent
+        // direction of the model) to `MAX_STEP_ROTATION`, and the radius with it. Its
+        // predicted reduction below is the shorter step's.
+        let turn = problem.retract(&ws.x, &vec.d, &mut ws.trial_x);
+        if turn > MAX_STEP_ROTATION {
+            let s = MAX_STEP_ROTATION / turn;
+            for d in vec.d.iter_mut() {
+                *d *= s;
+            }
+            ws.newton_full = false;
+            radius = radius.min(norm(&vec.d));
+            problem.retract(&ws.x, &vec.d, &mut ws.trial_x);
+        }
+        let vec = &mut ws.vectors;
 
         // Merit f + nu |c| and the predicted reduction of its model.
         let norm_c = norm(&ws.constraints);
@@ -872,7 +896,6 @@ pub fn solve<P: Problem>(
             return report;
         }
 
-        problem.retract(&ws.x, &vec.d, &mut ws.trial_x);
         let (mut trial_f, trial_merit) =
             merit_at(problem, penalty, &ws.trial_x, &mut ws.trial_constraints);
         let roundoff = 1e-15 * merit.abs().max(1e-300) * 10.0;
@@ -1114,6 +1137,77 @@ mod tests {
         let report = solve(&problem, &[0.9, 0.2], &warm, &mut ws);
         assert_eq!(report.termination, Termination::Converged, "{report:?}");
         assert!((ws.solution()[1] + 0.5).abs() < 1e-9, "{:?}", ws.solution());
+    }
+
+    /// `min -x . t` on the unit circle, `t` at 3 radians, with a retraction that turns `x`
+    /// by the step's tangential part: the angles of the points the solver evaluates.
+    struct Circle {
+        evaluated: std::cell::RefCell<Vec<f64>>,
+    }
+
+    const TARGET: f64 = 3.0;
+
+    impl Problem for Circle {
+        fn num_variables(&self) -> usize {
+            2
+        }
+        fn num_constraints(&self) -> usize {
+            1
+        }
+        fn objective(&self, x: &[f64]) -> f64 {
+            self.evaluated.borrow_mut().push(x[1].atan2(x[0]));
+            -(x[0] * TARGET.cos() + x[1] * TARGET.sin())
+        }
+        fn objective_gradient(&self, _x: &[f64], g: &mut [f64]) {
+            g.copy_from_slice(&[-TARGET.cos(), -TARGET.sin()]);
+        }
+        fn constraints(&self, x: &[f64], c: &mut [f64]) {
+            c[0] = x[0] * x[0] + x[1] * x[1] - 1.0;
+        }
+        fn constraint_jacobian(&self, x: &[f64], j: &mut RowWindows) {
+            j.window_mut(0).1.copy_from_slice(&[2.0 * x[0], 2.0 * x[1]]);
+        }
+        fn lagrangian_hessian(&self, _x: &[f64], l: &[f64], h: &mut Hessian) {
+            h.clear();
+            h.band.add_lower(0, 0, 2.0 * l[0]);
+            h.band.add_lower(1, 1, 2.0 * l[0]);
+        }
+        fn retract(&self, x: &[f64], d: &[f64], out: &mut [f64]) -> f64 {
+            let normal = [-x[1], x[0]];
+            let theta = (normal[0] * d[0] + normal[1] * d[1]) / (x[0] * x[0] + x[1] * x[1]);
+            let (c, s) = (theta.cos(), theta.sin());
+            for i in 0..2 {
+                out[i] = c * x[i] + s * normal[i] + (d[i] - theta * normal[i]);
+            }
+            theta.abs()
+        }
+        fn shifted_newton(&self) -> bool {
+            true
+        }
+    }
+
+    /// Every point the solver evaluates is turned by at most [`MAX_STEP_ROTATION`] from one
+    /// evaluated before it (the iterate its step started from). The first step, along
+    /// negative curvature to a radius of 2, asks for two radians.
+    #[test]
+    fn a_step_turns_by_at_most_a_radian() {
+        let problem = Circle {
+            evaluated: Default::default(),
+        };
+        let mut ws = SolverWorkspace::new(&problem);
+        let report = solve(&problem, &[1.0, 0.0], &SolverOptions::default(), &mut ws);
+        assert_eq!(report.termination, Termination::Converged, "{report:?}");
+        let x = ws.solution();
+        assert!((x[1].atan2(x[0]) - TARGET).abs() < 1e-6, "{x:?}");
+        let angles = problem.evaluated.borrow();
+        assert!(angles.len() > 3, "{angles:?}");
+        for (k, a) in angles.iter().enumerate().skip(1) {
+            let nearest = angles[..k]
+                .iter()
+                .map(|b| (a - b).abs())
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest <= MAX_STEP_ROTATION + 1e-9, "{k}: {angles:?}");
+        }
     }
 
     #[test]
