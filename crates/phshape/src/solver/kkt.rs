@@ -531,9 +531,9 @@ impl LiftedKkt {
         self.pivots.resize(n, 0.0);
     }
 
-    /// `G^T L^T D L G` added to the leading `n x n` block of the factorization, densely: for
-    /// each coordinate the running sum `(L G)_j` of the chain's rows and its weighted outer
-    /// product.
+    /// `G^T L^T D L G` added to the upper triangle of the leading `n x n` block of the
+    /// factorization, densely: for each coordinate the running sum `(L G)_j` of the chain's
+    /// rows and its weighted outer product.
     fn add_dense_chain(&mut self, w: &Hessian) {
         let (n, chain) = (w.dim(), &w.chain);
         let s = chain.group_size();
@@ -551,9 +551,10 @@ impl LiftedKkt {
                     .iter()
                     .rposition(|v| *v != 0.0)
                     .map_or(0, |i| i + 1);
+                // The upper triangle only: `factor_local` mirrors it.
                 for (i, &vi) in running[..support].iter().enumerate() {
                     if vi != 0.0 {
-                        self.lu.add_to_row(i, 0, weight * vi, &running[..support]);
+                        self.lu.add_to_row(i, i, weight * vi, &running[i..support]);
                     }
                 }
             }
@@ -682,6 +683,11 @@ impl LiftedKkt {
         let size = self.work.len();
         self.lu.reset(size, self.bandwidth, self.bandwidth);
         let pos = &self.position;
+        // The dense system (short chains; `position` is the identity) is assembled in its
+        // upper triangle, the band's entries where the column's lower half has them (the
+        // same entry: `i >= j`, so `(j, i)` is upper), and mirrored once at the end: the
+        // chain's outer products, most of the assembly, are then summed once per pair.
+        let upper = self.dense_chain;
         for j in 0..n {
             if self.eliminated[j] {
                 let column = w.band.column(j);
@@ -694,6 +700,10 @@ impl LiftedKkt {
             }
             for (i, &v) in (j..).zip(w.band.column(j)) {
                 if v != 0.0 && !self.eliminated[i] {
+                    if upper {
+                        self.lu.add(pos[j], pos[i], v);
+                        continue;
+                    }
                     self.lu.add(pos[i], pos[j], v);
                     if i != j {
                         self.lu.add(pos[j], pos[i], v);
@@ -721,7 +731,10 @@ impl LiftedKkt {
                     if self.eliminated[start + d] {
                         self.couplings.push((start + d, first + k, value));
                     } else {
-                        self.lu.add(pos[first + k], pos[start + d], value);
+                        // (A row comes after the unknowns: the second entry is the upper.)
+                        if !upper {
+                            self.lu.add(pos[first + k], pos[start + d], value);
+                        }
                         self.lu.add(pos[start + d], pos[first + k], value);
                     }
                 }
@@ -754,8 +767,10 @@ impl LiftedKkt {
             let d = self.pivots[group[0].0];
             for &(_, i, vi) in group {
                 for &(_, j, vj) in group {
-                    self.lu
-                        .add(self.position[i], self.position[j], -vi * vj / d);
+                    let (pi, pj) = (self.position[i], self.position[j]);
+                    if !upper || pi <= pj {
+                        self.lu.add(pi, pj, -vi * vj / d);
+                    }
                 }
             }
         }
@@ -764,10 +779,15 @@ impl LiftedKkt {
             let q = pos[n + r - 1];
             for (j, &d) in self.delta.iter().enumerate() {
                 if d != 0.0 {
-                    self.lu.add(q, pos[j], d);
+                    if !upper {
+                        self.lu.add(q, pos[j], d);
+                    }
                     self.lu.add(pos[j], q, d);
                 }
             }
+        }
+        if upper {
+            self.lu.mirror_upper();
         }
         self.ok = size > 0 && self.lu.factor_symmetric(&self.symmetric_order);
         self.ok

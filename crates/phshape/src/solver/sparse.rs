@@ -565,6 +565,25 @@ impl BandLu {
         }
     }
 
+    /// Sets the lower triangle of a square matrix (`kl = ku = n - 1`) to its upper one's
+    /// transpose: for a symmetric matrix assembled in its upper triangle.
+    ///
+    /// # Panics
+    /// If the band is not the whole matrix.
+    pub fn mirror_upper(&mut self) {
+        let n = self.n;
+        assert!(
+            self.kl + 1 >= n && self.ku + 1 >= n,
+            "mirroring a band narrower than its matrix"
+        );
+        for i in 1..n {
+            for j in 0..i {
+                let (lower, upper) = (self.at(i, j), self.at(j, i));
+                self.data[lower] = self.data[upper];
+            }
+        }
+    }
+
     /// Factors in place; `false` on an exactly zero pivot or a non-finite value.
     ///
     /// Each elimination touches row `k`'s columns up to its last nonzero one (its extent,
