@@ -684,9 +684,9 @@ impl LiftedKkt {
         self.lu.reset(size, self.bandwidth, self.bandwidth);
         let pos = &self.position;
         // The dense system (short chains; `position` is the identity) is assembled in its
-        // upper triangle, the band's entries where the column's lower half has them (the
-        // same entry: `i >= j`, so `(j, i)` is upper), and mirrored once at the end: the
-        // chain's outer products, most of the assembly, are then summed once per pair.
+        // upper triangle and mirrored once at the end, so that the chain's outer products
+        // are summed once per pair of unknowns. (Column `j` of the band holds the entries
+        // `(i, j)`, `i >= j`: their transposes `(j, i)` are the upper ones.)
         let upper = self.dense_chain;
         for j in 0..n {
             if self.eliminated[j] {
