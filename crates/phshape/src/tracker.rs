@@ -251,6 +251,56 @@ mod tests {
         }
     }
 
+    /// The last step of an exact N = 3 tracked frame with markers reuses the previous
+    /// iterate's Hessian and factorization (`SolverOptions::chord_steps`): the frame takes
+    /// as many iterations as with Newton steps alone, meets the tolerances and ends at the
+    /// same knots. At N = 25, where Newton's constant grows along a solve, chord steps
+    /// cost no iteration either (predicted from any two Newton steps, one in two frames
+    /// took a fifth).
+    #[test]
+    fn chord_steps_end_tracked_frames_where_newton_steps_do() {
+        let cases = [
+            (3, Sensors::Vision, Some(1)),
+            (3, Sensors::P23, Some(1)),
+            (25, Sensors::Vision, None),
+            (25, Sensors::Fusion, None),
+        ];
+        for (n, sensors, expected_chords) in cases {
+            let mut chord = crate::benchmark::estimate_only();
+            chord.solver.record_history = true;
+            let mut newton = chord.clone();
+            newton.solver.chord_steps = false;
+            let first = rod(n, sensors, 0.99).unwrap();
+            let mut trackers = [&chord, &newton].map(|o| Tracker::new(&first, o).unwrap());
+            let mut knots = [vec![Vector3::zeros(); n + 1], vec![Vector3::zeros(); n + 1]];
+            for bend in [1.0, 0.99, 1.0] {
+                let frame = rod(n, sensors, bend).unwrap();
+                let mut iterations = [0; 2];
+                for (k, tracker) in trackers.iter_mut().enumerate() {
+                    let report = tracker.update(&frame).unwrap();
+                    assert_eq!(report.termination, Termination::Converged, "{sensors:?}");
+                    assert!(report.max_constraint_violation <= 1e-12, "{report:?}");
+                    iterations[k] = report.iterations;
+                    tracker.knot_positions_mm(&mut knots[k]);
+                }
+                let chords = |t: &Tracker| t.history().iter().filter(|h| h.chord).count();
+                if let Some(expected) = expected_chords {
+                    let history = trackers[0].history();
+                    assert_eq!(chords(&trackers[0]), expected, "{sensors:?}: {history:?}");
+                    assert!(history.iter().all(|h| h.accepted), "{history:?}");
+                }
+                assert_eq!(chords(&trackers[1]), 0);
+                assert!(
+                    iterations[0] <= iterations[1],
+                    "N = {n} {sensors:?} bend {bend}: {iterations:?}"
+                );
+                for (p, q) in knots[0].iter().zip(&knots[1]) {
+                    assert!((p - q).norm() < 1e-8, "{sensors:?}: {p} against {q}");
+                }
+            }
+        }
+    }
+
     /// Two passes over the benchmark's noisy N = 3 frames: every frame converges. (One
     /// vision frame of the second pass converged with the trust region at the floor of
     /// floating point, and every frame after it stalled at once when a warm start took

@@ -169,6 +169,11 @@ pub struct SolverOptions {
     /// workspace ended, at least a thousandth of the cold radius. Set by `Tracker` and
     /// `reconstruct_from`.
     pub warm_start: bool,
+    /// Reuse the last Hessian and KKT factorization for one step when the Newton steps so
+    /// far predict that this chord step meets the tolerances too (the default; see
+    /// `CHORD_MARGIN` in `solver/trust_region.rs`). `false` takes a Newton step at every
+    /// iterate.
+    pub chord_steps: bool,
 }
 
 /// One iteration of a solve, kept when [`SolverOptions::record_history`] is set.
@@ -192,6 +197,9 @@ pub struct IterationRecord {
     pub accepted: bool,
     /// Whether the second-order correction was used.
     pub second_order_correction: bool,
+    /// Whether the step reused the previous iterate's Hessian and KKT factorization
+    /// ([`SolverOptions::chord_steps`]).
+    pub chord: bool,
 }
 
 impl Default for SolverOptions {
@@ -204,6 +212,7 @@ impl Default for SolverOptions {
             restore_first: false,
             shape_tolerance: 0.0,
             warm_start: false,
+            chord_steps: true,
         }
     }
 }

@@ -81,6 +81,22 @@ const SOC_STEPS: usize = 3;
 /// (`docs/performance.md`).
 const MAX_STEP_ROTATION: f64 = 1.0;
 
+/// A chord step (the last Hessian and KKT factorization reused at the next iterate) is
+/// taken when it is predicted to leave at most this share of the tolerances.
+///
+/// After three accepted full Newton steps `d_{k-2}, d_{k-1}, d_k` whose constants
+/// `C = |d_{k-1}| / |d_{k-2}|^2` and `|d_k| / |d_{k-1}|^2` agree within
+/// [`CHORD_CONSISTENCY`] (Newton's quadratic phase, seen twice), a step from the
+/// factorization `|d_k|` away contracts the residuals by about `C |d_k|` instead of squaring
+/// them; when the residuals times that factor are below this share of the tolerances, the
+/// chord step converges too, for no Hessian and no factorization (12 % of the instructions
+/// of an exact N = 3 tracked vision frame). Where the constants disagree (exact tracked
+/// frames at N >= 25, where Newton's constant grows along a solve) no chord is tried: one
+/// predicted from the last two steps alone fell short there.
+const CHORD_MARGIN: f64 = 0.1;
+/// The largest ratio of the two Newton constants that counts as agreement.
+const CHORD_CONSISTENCY: f64 = 3.0;
+
 /// Vectors of one length, for the steps.
 #[derive(Debug)]
 struct Vectors {
@@ -746,6 +762,11 @@ pub fn solve<P: Problem>(
     // After a rejected step the iterate and its multipliers are unchanged: the Hessian and
     // the KKT factorization are reused, and only the steps for the smaller radius are solved.
     let mut fresh = true;
+    // The next step is a chord step ([`CHORD_MARGIN`]); the norms of the last two accepted
+    // full Newton steps in a row, and the predicted contraction of a chord step after them.
+    let mut chord = false;
+    let mut newton_steps = [f64::INFINITY; 2];
+    let mut contraction = f64::INFINITY;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
     let mut settled_converged = false;
     for iteration in restoration_steps..=options.max_iterations {
@@ -807,6 +828,13 @@ pub fn solve<P: Problem>(
         }
 
         if fresh {
+            // The residuals in units of their tolerances, which a chord step would
+            // contract by `contraction`.
+            let left = (violation / options.constraint_tolerance)
+                .max(optimality / (options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)));
+            chord = options.chord_steps && contraction * left <= CHORD_MARGIN;
+        }
+        if fresh && !chord {
             let first = iteration == restoration_steps;
             if first {
                 problem.start_lagrangian_hessian(
@@ -828,16 +856,39 @@ pub fn solve<P: Problem>(
         {
             let vec = &mut ws.vectors;
             ws.hessian.mul_vec(&vec.v, &mut vec.linear);
-            for (l, g) in vec.linear.iter_mut().zip(&ws.gradient) {
+            // A chord step's system has the last iterate's rows: its right-hand side is the
+            // Lagrangian gradient, small near a solution, and not `grad f`, whose multiplier
+            // part the old rows would turn into an error of the order of the multipliers.
+            // (The new rows give the same Newton step for either.)
+            let base = if chord {
+                &ws.lagrangian_gradient
+            } else {
+                &ws.gradient
+            };
+            for (l, g) in vec.linear.iter_mut().zip(base) {
                 *l += g;
             }
         }
         let v_sq = dot(&ws.vectors.v, &ws.vectors.v);
         let t_radius = (radius * radius - v_sq).max(0.0).sqrt();
-        let refactor = std::mem::replace(&mut fresh, false);
+        let refactor = std::mem::replace(&mut fresh, false) && !chord;
         ws.newton_full = false;
         if !newton_tangential_step(ws, t_radius, refactor) {
             tangential_step(ws, t_radius);
+        }
+        if chord {
+            // The old factorization's step is tangent to the old constraints, and the
+            // change of their Jacobian turns it into a linearized violation `|d_{k-1}| |t|`
+            // (the lifted markers' links are strongly curved: a cold N = 25 vision solve
+            // took one more iteration for it). Projected onto the null space of the new
+            // rows, `c + J d` is zero as after a Newton step.
+            let vec = &mut ws.vectors;
+            ws.normal
+                .project(&ws.rows, &vec.t, &mut vec.projected, &mut ws.row_scratch);
+            std::mem::swap(&mut vec.t, &mut vec.projected);
+            if ws.newton_full {
+                ws.hessian.mul_vec(&vec.t, &mut vec.product);
+            }
         }
         let vec = &mut ws.vectors;
         for ((d, v), t) in vec.d.iter_mut().zip(&vec.v).zip(&vec.t) {
@@ -870,9 +921,14 @@ pub fn solve<P: Problem>(
             .sum::<f64>()
             .sqrt();
         if ws.newton_full {
-            // `W d = W v + W t`: `linear - gradient` is `W v`, and the full Newton step left
-            // `W t` in `product`.
-            for ((p, l), g) in vec.product.iter_mut().zip(&vec.linear).zip(&ws.gradient) {
+            // `W d = W v + W t`: `linear` less the gradient it was built on is `W v`, and the
+            // full Newton step left `W t` in `product`.
+            let base = if chord {
+                &ws.lagrangian_gradient
+            } else {
+                &ws.gradient
+            };
+            for ((p, l), g) in vec.product.iter_mut().zip(&vec.linear).zip(base) {
                 *p += l - g;
             }
         } else {
@@ -988,8 +1044,27 @@ pub fn solve<P: Problem>(
                 ratio,
                 accepted,
                 second_order_correction: corrected,
+                chord,
             });
         }
+        if !accepted && chord {
+            // The old model failed here: a new one at the same point.
+            fresh = true;
+        }
+        contraction = f64::INFINITY;
+        if accepted && ws.newton_full && !corrected && ws.kkt_shift == 0.0 && !chord {
+            let [older, last] = newton_steps;
+            if older.is_finite() && last.is_finite() {
+                let (before, now) = (last / (older * older), step_norm / (last * last));
+                if now <= CHORD_CONSISTENCY * before && before <= CHORD_CONSISTENCY * now {
+                    contraction = before.max(now) * step_norm;
+                }
+            }
+            newton_steps = [last, step_norm];
+        } else if accepted || chord {
+            newton_steps = [f64::INFINITY; 2];
+        }
+        chord = false;
         if accepted {
             // A full Newton step that barely moved the solution: the last one needed.
             let settled = options.shape_tolerance > 0.0
