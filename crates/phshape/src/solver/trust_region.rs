@@ -954,7 +954,12 @@ pub fn solve<P: Problem>(
 
         let (mut trial_f, trial_merit) =
             merit_at(problem, penalty, &ws.trial_x, &mut ws.trial_constraints);
-        let roundoff = 1e-15 * merit.abs().max(1e-300) * 10.0;
+        // What rounding can move the merit by: 1e-14 of it, and the penalty times the floor
+        // of the violation, a hundredth of the constraint tolerance per row (noisy N = 3
+        // frames with a penalty of 110 rejected their last Newton step over a violation of
+        // 1e-16 rising to 1e-15, and stalled with the radius at the floor).
+        let roundoff = 1e-14 * merit.abs().max(1e-300)
+            + penalty * 1e-2 * options.constraint_tolerance * (m as f64).sqrt();
         let ratio_of = |trial: f64| {
             if predicted <= roundoff {
                 // Nothing left to gain in floating point: accept steps that do not hurt.
