@@ -53,13 +53,30 @@ fn overlap_dot(su: usize, u: &[f64], sv: usize, v: &[f64]) -> f64 {
     }
 }
 
+/// One entry `(row, col)` of the band of `J J^T` (sorted order) whose two rows overlap: the
+/// dot product of `len` values of each, from `first` and `second` in the rows' value
+/// storage ([`RowWindows::values`]).
+#[derive(Clone, Copy, Debug)]
+struct GramEntry {
+    row: usize,
+    col: usize,
+    first: usize,
+    second: usize,
+    len: usize,
+}
+
 /// Factored normal equations of the rows `A`.
 #[derive(Debug, Default)]
 pub(super) struct NormalEquations {
     /// Row indices of `A` sorted by first column.
     order: Vec<usize>,
-    /// Starts of the rows when `order` was made.
+    /// Starts and lengths of the rows when `order` was made.
     starts: Vec<usize>,
+    lens: Vec<usize>,
+    /// The overlapping pairs of rows within the band, found with `order`: forming `J J^T`
+    /// is then one dot product per entry (at N = 100 the window arithmetic of every pair
+    /// cost more than the products).
+    gram: Vec<GramEntry>,
     normal: Option<SymmetricBand>,
     cholesky: BandCholesky,
     ok: bool,
@@ -87,12 +104,15 @@ impl NormalEquations {
         let r = a.nrows() - border;
         let unchanged = self.starts.len() == r
             && self.normal.is_some()
-            && (0..r).all(|i| a.window(i).0 == self.starts[i]);
+            && (0..r)
+                .all(|i| a.window(i).0 == self.starts[i] && a.window(i).1.len() == self.lens[i]);
         if unchanged {
             return;
         }
         self.starts.clear();
         self.starts.extend((0..r).map(|i| a.window(i).0));
+        self.lens.clear();
+        self.lens.extend((0..r).map(|i| a.window(i).1.len()));
         self.order.clear();
         self.order.extend(0..r);
         let starts = &self.starts;
@@ -111,6 +131,26 @@ impl NormalEquations {
                 let mut normal = SymmetricBand::zeros(r, bandwidth);
                 normal.reserve_bandwidth(BAND_MARGIN);
                 *slot = Some(normal);
+                // Room for the band's entries with the margin, so that a moving gauge row
+                // does not allocate.
+                self.gram.reserve(r * (bandwidth + 1 + BAND_MARGIN));
+            }
+        }
+        self.gram.clear();
+        for p in 0..r {
+            let (sp, wp) = a.window(self.order[p]);
+            for q in p..(p + bandwidth + 1).min(r) {
+                let (sq, wq) = a.window(self.order[q]);
+                let (lo, hi) = (sp.max(sq), (sp + wp.len()).min(sq + wq.len()));
+                if lo < hi {
+                    self.gram.push(GramEntry {
+                        row: q,
+                        col: p,
+                        first: a.value_offset(self.order[p]) + lo - sp,
+                        second: a.value_offset(self.order[q]) + lo - sq,
+                        len: hi - lo,
+                    });
+                }
             }
         }
         self.sorted.resize(r, 0.0);
@@ -142,16 +182,15 @@ impl NormalEquations {
         self.columns.resize(a.ncols(), 0.0);
         let normal = self.normal.as_mut().expect("ordered");
         normal.clear();
-        let b = normal.bandwidth();
         let r = a.nrows() - border;
-        for p in 0..r {
-            let (sp, wp) = a.window(self.order[p]);
-            for q in p..(p + b + 1).min(r) {
-                let (sq, wq) = a.window(self.order[q]);
-                let v = overlap_dot(sp, wp, sq, wq);
-                if v != 0.0 {
-                    normal.add_lower(q, p, v);
-                }
+        let values = a.values();
+        for e in &self.gram {
+            let v = dot(
+                &values[e.first..e.first + e.len],
+                &values[e.second..e.second + e.len],
+            );
+            if v != 0.0 {
+                normal.add_lower(e.row, e.col, v);
             }
         }
         let border_norm = if border == 1 {

@@ -85,6 +85,16 @@ impl RowWindows {
         (self.starts[row], &self.values[o..o + self.lens[row]])
     }
 
+    /// Every row's values, one after another (row `row` from [`Self::value_offset`]).
+    pub(crate) fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// Where row `row`'s values begin in [`Self::values`].
+    pub(crate) fn value_offset(&self, row: usize) -> usize {
+        self.offsets[row]
+    }
+
     /// First column and mutable values of row `row`.
     pub fn window_mut(&mut self, row: usize) -> (usize, &mut [f64]) {
         let o = self.offsets[row];
