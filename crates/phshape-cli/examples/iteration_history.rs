@@ -26,10 +26,12 @@ fn main() -> anyhow::Result<()> {
     options.solver.record_history = true;
     let case = Case::new(n, sensors, warm, &options)?;
     let r = case.solve(&options)?;
-    println!("iteration | objective | violation | optimality | radius | step | ratio | accepted | corrected");
+    println!(
+        "iteration | objective | violation | optimality | radius | step | ratio | accepted | corrected | chord"
+    );
     for (i, h) in r.report.history.iter().enumerate() {
         println!(
-            "{i} | {:.6e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {:.3} | {} | {}",
+            "{i} | {:.6e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {:.3} | {} | {} | {}",
             h.objective,
             h.violation,
             h.optimality,
@@ -37,7 +39,8 @@ fn main() -> anyhow::Result<()> {
             h.step_norm,
             h.ratio,
             h.accepted,
-            h.second_order_correction
+            h.second_order_correction,
+            h.chord
         );
     }
     println!(
