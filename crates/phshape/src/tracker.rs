@@ -255,8 +255,8 @@ mod tests {
     /// iterate's Hessian and factorization (`SolverOptions::chord_steps`): the frame takes
     /// as many iterations as with Newton steps alone, meets the tolerances and ends at the
     /// same knots. At N = 25, where Newton's constant grows along a solve, chord steps
-    /// cost no iteration either (predicted from any two Newton steps, one in two frames
-    /// took a fifth).
+    /// cost no iteration either (a chord predicted from the last two Newton steps alone,
+    /// without their constants' agreement, made one frame in two take a fifth).
     #[test]
     fn chord_steps_end_tracked_frames_where_newton_steps_do() {
         let cases = [
