@@ -71,9 +71,13 @@ fn reduced_matrix(h: &DMatrix<f64>, z: &DMatrix<f64>) -> DMatrix<f64> {
     (&reduced + reduced.transpose()) * 0.5
 }
 
+/// The eigenvalue decomposition of `M`, for [`positive_definite`] and [`floored_inverse`].
+fn spectrum(reduced: &DMatrix<f64>) -> SymmetricEigen<f64, nalgebra::Dyn> {
+    SymmetricEigen::new(reduced.clone())
+}
+
 /// Whether `M` is positive definite (its smallest eigenvalue above the floor).
-fn positive_definite(reduced: &DMatrix<f64>) -> bool {
-    let eigen = SymmetricEigen::new(reduced.clone());
+fn positive_definite(eigen: &SymmetricEigen<f64, nalgebra::Dyn>) -> bool {
     let largest = eigen.eigenvalues.amax();
     eigen.eigenvalues.min() > INFORMATION_FLOOR * largest && largest.is_finite()
 }
@@ -87,9 +91,9 @@ fn certified_inverse(reduced: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     (1.0 / inverse.norm() > INFORMATION_FLOOR * reduced.norm()).then_some(inverse)
 }
 
-/// `M^{-1}` with the eigenvalues of `M` floored at [`INFORMATION_FLOOR`] times the largest.
-fn floored_inverse(reduced: &DMatrix<f64>) -> DMatrix<f64> {
-    let eigen = SymmetricEigen::new(reduced.clone());
+/// `M^{-1}` with the eigenvalues of `M` floored at [`INFORMATION_FLOOR`] times the largest,
+/// from its decomposition ([`spectrum`]).
+fn floored_inverse(eigen: &SymmetricEigen<f64, nalgebra::Dyn>) -> DMatrix<f64> {
     let floor = INFORMATION_FLOOR * eigen.eigenvalues.amax().max(f64::MIN_POSITIVE);
     let inverse_values = eigen.eigenvalues.map(|v| 1.0 / v.max(floor));
     let v = &eigen.eigenvectors;
@@ -139,11 +143,13 @@ impl Posterior {
         problem.lagrangian_hessian(x, multipliers, &mut structured);
         let reduced = reduced_matrix(&structured.to_dense(), &z);
         let inverse = certified_inverse(&reduced).unwrap_or_else(|| {
-            if positive_definite(&reduced) {
-                floored_inverse(&reduced)
+            // One decomposition for the test and the inverse.
+            let eigen = spectrum(&reduced);
+            if positive_definite(&eigen) {
+                floored_inverse(&eigen)
             } else {
                 problem.gauss_newton_hessian(x, &mut structured);
-                floored_inverse(&reduced_matrix(&structured.to_dense(), &z))
+                floored_inverse(&spectrum(&reduced_matrix(&structured.to_dense(), &z)))
             }
         });
         let covariance = &z * inverse * z.transpose();
@@ -263,7 +269,7 @@ mod tests {
         let h = DMatrix::from_row_slice(3, 3, &[4.0, 1.0, 0.0, 1.0, 3.0, 0.5, 0.0, 0.5, 2.0]);
         let a = DMatrix::from_row_slice(1, 3, &[1.0, 1.0, 1.0]);
         let z = null_space_basis(&a);
-        let sigma = &z * floored_inverse(&reduced_matrix(&h, &z)) * z.transpose();
+        let sigma = &z * floored_inverse(&spectrum(&reduced_matrix(&h, &z))) * z.transpose();
         let mut kkt = DMatrix::zeros(4, 4);
         kkt.view_mut((0, 0), (3, 3)).copy_from(&h);
         kkt.view_mut((3, 0), (1, 3)).copy_from(&a);

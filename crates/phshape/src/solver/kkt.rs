@@ -104,8 +104,10 @@ impl NormalEquations {
         let r = a.nrows() - border;
         let unchanged = self.starts.len() == r
             && self.normal.is_some()
-            && (0..r)
-                .all(|i| a.window(i).0 == self.starts[i] && a.window(i).1.len() == self.lens[i]);
+            && (0..r).all(|i| {
+                let (start, values) = a.window(i);
+                start == self.starts[i] && values.len() == self.lens[i]
+            });
         if unchanged {
             return;
         }
