@@ -27,11 +27,11 @@ fn main() -> anyhow::Result<()> {
     let case = Case::new(n, sensors, warm, &options)?;
     let r = case.solve(&options)?;
     println!(
-        "iteration | objective | violation | optimality | radius | step | ratio | accepted | corrected | chord"
+        "iteration | objective | violation | optimality | radius | step | ratio | accepted | corrected | chord | full space"
     );
     for (i, h) in r.report.history.iter().enumerate() {
         println!(
-            "{i} | {:.6e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {:.3} | {} | {} | {}",
+            "{i} | {:.6e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {:.3} | {} | {} | {} | {}",
             h.objective,
             h.violation,
             h.optimality,
@@ -40,7 +40,8 @@ fn main() -> anyhow::Result<()> {
             h.ratio,
             h.accepted,
             h.second_order_correction,
-            h.chord
+            h.chord,
+            h.full_space
         );
     }
     println!(

@@ -204,6 +204,7 @@ impl Tracker {
 mod tests {
     use super::*;
     use crate::benchmark::{rod, Sensors};
+    use crate::solver::IterationRecord;
 
     #[test]
     fn tracking_matches_a_fresh_reconstruction_of_each_frame() {
@@ -270,19 +271,7 @@ mod tests {
             chord.solver.record_history = true;
             let mut newton = chord.clone();
             newton.solver.chord_steps = false;
-            let first = rod(n, sensors, 0.99).unwrap();
-            let mut trackers = [&chord, &newton].map(|o| Tracker::new(&first, o).unwrap());
-            let mut knots = [vec![Vector3::zeros(); n + 1], vec![Vector3::zeros(); n + 1]];
-            for bend in [1.0, 0.99, 1.0] {
-                let frame = rod(n, sensors, bend).unwrap();
-                let mut iterations = [0; 2];
-                for (k, tracker) in trackers.iter_mut().enumerate() {
-                    let report = tracker.update(&frame).unwrap();
-                    assert_eq!(report.termination, Termination::Converged, "{sensors:?}");
-                    assert!(report.max_constraint_violation <= 1e-12, "{report:?}");
-                    iterations[k] = report.iterations;
-                    tracker.knot_positions_mm(&mut knots[k]);
-                }
+            track_side_by_side(n, sensors, [&chord, &newton], |trackers, iterations| {
                 let chords = |t: &Tracker| t.history().iter().filter(|h| h.chord).count();
                 if let Some(expected) = expected_chords {
                     let history = trackers[0].history();
@@ -292,11 +281,71 @@ mod tests {
                 assert_eq!(chords(&trackers[1]), 0);
                 assert!(
                     iterations[0] <= iterations[1],
-                    "N = {n} {sensors:?} bend {bend}: {iterations:?}"
+                    "N = {n} {sensors:?}: {iterations:?}"
                 );
-                for (p, q) in knots[0].iter().zip(&knots[1]) {
-                    assert!((p - q).norm() < 1e-8, "{sensors:?}: {p} against {q}");
-                }
+            });
+        }
+    }
+
+    /// Tracks the exact frames of bends 1, 0.99 and 1 (from 0.99) with two option sets:
+    /// on every frame both converge with the lengths met and end at the same knots (within
+    /// 1e-8 mm), and `check` sees the trackers and their iterations.
+    fn track_side_by_side(
+        n: usize,
+        sensors: Sensors,
+        options: [&ReconstructOptions; 2],
+        mut check: impl FnMut(&[Tracker; 2], [usize; 2]),
+    ) {
+        let first = rod(n, sensors, 0.99).unwrap();
+        let mut trackers = options.map(|o| Tracker::new(&first, o).unwrap());
+        let mut knots = [vec![Vector3::zeros(); n + 1], vec![Vector3::zeros(); n + 1]];
+        for bend in [1.0, 0.99, 1.0] {
+            let frame = rod(n, sensors, bend).unwrap();
+            let mut iterations = [0; 2];
+            for (k, tracker) in trackers.iter_mut().enumerate() {
+                let report = tracker.update(&frame).unwrap();
+                assert_eq!(report.termination, Termination::Converged, "{sensors:?}");
+                assert!(report.max_constraint_violation <= 1e-12, "{report:?}");
+                iterations[k] = report.iterations;
+                tracker.knot_positions_mm(&mut knots[k]);
+            }
+            check(&trackers, iterations);
+            for (p, q) in knots[0].iter().zip(&knots[1]) {
+                assert!(
+                    (p - q).norm() < 1e-8,
+                    "N = {n} {sensors:?}: {p} against {q}"
+                );
+            }
+        }
+    }
+
+    /// Exact tracked frames take the full-space Newton step wherever the composite step was
+    /// the full Newton step (`SolverOptions::full_space_steps`): every step but the chord
+    /// steps (and, at N = 25, some warm starts' first), as many iterations as the composite
+    /// steps alone, the same knots.
+    #[test]
+    fn full_space_steps_are_the_composite_newton_steps() {
+        for n in [3, 25] {
+            for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+                let mut full = crate::benchmark::estimate_only();
+                full.solver.record_history = true;
+                let mut composite = full.clone();
+                composite.solver.full_space_steps = false;
+                track_side_by_side(n, sensors, [&full, &composite], |trackers, iterations| {
+                    let history = trackers[0].history();
+                    // Every step after the first is full-space or chord, never both; so is
+                    // the first at N = 3 (at N = 25 a warm start's first model, without the
+                    // constraints' curvature, may have a direction of negative curvature on
+                    // the null space: the composite step's check along its own direction
+                    // passes it, the inertia does not).
+                    let full_space = |h: &IterationRecord| h.accepted && h.full_space != h.chord;
+                    assert!(
+                        history.iter().skip(usize::from(n > 3)).all(full_space),
+                        "N = {n} {sensors:?}: {history:?}"
+                    );
+                    assert!(trackers[1].history().iter().all(|h| !h.full_space));
+                    assert_eq!(iterations[0], iterations[1], "N = {n} {sensors:?}");
+                });
             }
         }
     }

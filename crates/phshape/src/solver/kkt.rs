@@ -387,6 +387,10 @@ pub(super) struct LiftedKkt {
     delta: Vec<f64>,
     z: [Vec<f64>; 2],
     capacitance_inverse: [[f64; 2]; 2],
+    /// How many more negative eigenvalues the corrected system has than the factored one.
+    negative_change: isize,
+    /// The rows of `A` when `position` was made.
+    num_rows: usize,
     full: Vec<f64>,
     /// Whether each unknown is eliminated ([`Hessian::diagonal`]), the nearest kept unknown
     /// at or below and at or above each index, and the pivots `W_pp` of the eliminated ones.
@@ -419,6 +423,7 @@ impl LiftedKkt {
         self.signature.clear();
         self.signature.extend((0..r).map(|i| a.window(i).0));
         self.signature.extend([n, c]);
+        self.num_rows = r;
         // Diagonal unknowns are eliminated (only without a chain: the lifted markers replace
         // it), their rows' couplings through them entering as a row-row block.
         self.eliminated.clear();
@@ -710,8 +715,41 @@ impl LiftedKkt {
             [c[1][1] / det, -c[0][1] / det],
             [-c[1][0] / det, c[0][0] / det],
         ];
+        // The corrected system is `K + U S U^T`, `U = [e_q, d]`, `S = [[0, 1], [1, 0]]`; by
+        // Haynsworth's inertia additivity on `[[K, U], [U^T, -S]]` it has as many negative
+        // eigenvalues as `K`, plus those of `M = -S - U^T K^{-1} U = -S C`, less the one of
+        // `-S`. `det M = -det C`; with `det C < 0` both eigenvalues of `M` have the sign of
+        // its trace, `-(C_01 + C_10)`.
+        self.negative_change = if det > 0.0 {
+            0
+        } else if c[0][1] + c[1][0] > 0.0 {
+            1
+        } else {
+            -1
+        };
         self.woodbury = true;
         true
+    }
+
+    /// Whether the factored system is a KKT matrix whose Hessian is positive definite on the
+    /// null space of its rows (of full rank): its inertia, read from the pivots of a checked
+    /// `L D L^T` (after a solve), has exactly one negative eigenvalue per row of `A` and per
+    /// chain row. The Newton step is then the minimizer of the quadratic model on the
+    /// linearized constraints. `false` when it is not, or when the inertia is unknown (the
+    /// LU fallback).
+    pub fn minimizes_on_null_space(&self) -> bool {
+        if !self.ok {
+            return false;
+        }
+        let Some(negative) = self.lu.negative_pivots() else {
+            return false;
+        };
+        let change = if self.woodbury {
+            self.negative_change
+        } else {
+            0
+        };
+        negative as isize + change == (self.num_rows + self.chain_rows) as isize
     }
 
     /// Assembles and factors the system with the rows `a`, plus `delta` on the last row and
@@ -837,6 +875,13 @@ impl LiftedKkt {
     /// The primal part `t` of the solution for the right-hand side `[rhs; 0; 0]`; `false`
     /// if the last factorization failed or the solution is not finite.
     pub fn solve(&mut self, rhs: &[f64], t: &mut [f64]) -> bool {
+        self.solve_with_rows(rhs, &[], t)
+    }
+
+    /// The primal part `t` of the solution for the right-hand side `[rhs; rows; 0]`: `rows`
+    /// on the leading rows of `A` (the rest, and the chain rows, zero), so that `A t = rows`
+    /// there; `false` if the last factorization failed or the solution is not finite.
+    pub fn solve_with_rows(&mut self, rhs: &[f64], rows: &[f64], t: &mut [f64]) -> bool {
         if !self.ok {
             return false;
         }
@@ -845,6 +890,7 @@ impl LiftedKkt {
         full.clear();
         full.resize(self.position.len(), 0.0);
         full[..n].copy_from_slice(rhs);
+        full[n..n + rows.len()].copy_from_slice(rows);
         self.solve_local(&mut full);
         if self.woodbury {
             let q = self.position.len() - self.chain_rows - 1;
@@ -1123,6 +1169,99 @@ mod tests {
             .solve(&(-(&dense_a * DVector::from_vec(g))))
             .unwrap();
         assert!((DVector::from_vec(y) - &reference).amax() < 1e-8 * reference.amax().max(1.0));
+    }
+
+    /// Whether `W` is positive definite on the null space of the rows `a` (dense).
+    fn dense_reduced_hessian_is_positive(w: &DMatrix<f64>, a: &DMatrix<f64>) -> bool {
+        let (n, r) = (a.ncols(), a.nrows());
+        // The null space of `a`: with `a` padded to `n` rows by zeros, the left singular
+        // vectors of its transpose past the rank `r`.
+        let mut padded = DMatrix::zeros(n, n);
+        padded.view_mut((0, 0), (r, n)).copy_from(a);
+        let svd = padded.transpose().svd(true, false);
+        assert_eq!(
+            svd.singular_values.iter().filter(|&&s| s > 1e-10).count(),
+            r
+        );
+        let basis = svd.u.expect("vectors").columns(r, n - r).into_owned();
+        let reduced = basis.transpose() * w * &basis;
+        let reduced = (&reduced + reduced.transpose()) * 0.5;
+        reduced.symmetric_eigenvalues().min() > 0.0
+    }
+
+    #[test]
+    fn the_inertia_certifies_a_newton_step_that_minimizes_the_model() {
+        // Dense systems (3 blocks, the orbit put in directly), bands with a lifted chain and
+        // the orbit by Woodbury (12 blocks), and eliminated diagonal unknowns; Hessians made
+        // more and more positive by a shift of their diagonal.
+        let (mut seen_true, mut seen_false, mut unknown) = (0, 0, 0);
+        for seed in 0..12u64 {
+            for shift in [0.0, 1.0, 2.0, 4.0, 8.0, 30.0] {
+                for case in 0..3 {
+                    let (mut w, a, orbit) = match case {
+                        0 | 1 => {
+                            let (w, a) = system(if case == 0 { 3 } else { 12 }, seed);
+                            let (_, orbit) = with_dense_last_row(&a, seed + 100);
+                            (w, a, orbit)
+                        }
+                        _ => system_with_positions(12, seed),
+                    };
+                    let n = w.dim();
+                    for i in (0..n).filter(|i| !w.diagonal.contains(i)) {
+                        w.band.add_lower(i, i, shift);
+                    }
+                    let mut dense_a = a.to_dense();
+                    dense_a.row_mut(a.nrows() - 1).copy_from_slice(&orbit);
+                    let dense_w = w.to_dense();
+                    let mut kkt = LiftedKkt::default();
+                    if !kkt.factor(&w, &a, Some(&orbit)) {
+                        unknown += 1;
+                        continue;
+                    }
+                    // `A t = rows` on the leading rows (the gauge row's part zero).
+                    let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+                    let rows: Vec<f64> = (0..a.nrows() - 1).map(|i| (i as f64).sin()).collect();
+                    let mut t = vec![0.0; n];
+                    assert!(kkt.solve_with_rows(&rhs, &rows, &mut t));
+                    let r = a.nrows();
+                    let mut system = DMatrix::zeros(n + r, n + r);
+                    system.view_mut((0, 0), (n, n)).copy_from(&dense_w);
+                    system.view_mut((n, 0), (r, n)).copy_from(&dense_a);
+                    system
+                        .view_mut((0, n), (n, r))
+                        .copy_from(&dense_a.transpose());
+                    let mut b = DVector::zeros(n + r);
+                    b.rows_mut(0, n).copy_from_slice(&rhs);
+                    b.rows_mut(n, r - 1).copy_from_slice(&rows);
+                    let expected = system.lu().solve(&b).expect("nonsingular");
+                    let error = (DVector::from_vec(t) - expected.rows(0, n)).amax();
+                    assert!(
+                        error < 1e-8 * expected.amax().max(1.0),
+                        "seed {seed}, shift {shift}, case {case}: {error}"
+                    );
+                    if kkt.lu.negative_pivots().is_none() {
+                        unknown += 1;
+                        assert!(!kkt.minimizes_on_null_space());
+                        continue;
+                    }
+                    let truth = dense_reduced_hessian_is_positive(&dense_w, &dense_a);
+                    assert_eq!(
+                        kkt.minimizes_on_null_space(),
+                        truth,
+                        "seed {seed}, shift {shift}, case {case}"
+                    );
+                    if truth {
+                        seen_true += 1;
+                    } else {
+                        seen_false += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            seen_true >= 20 && seen_false >= 20 && unknown <= 20,
+            "{seen_true} certified, {seen_false} refused, {unknown} unknown"
+        );
     }
 
     #[test]

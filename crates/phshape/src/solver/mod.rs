@@ -174,6 +174,14 @@ pub struct SolverOptions {
     /// `CHORD_MARGIN` in `solver/trust_region.rs`). `false` takes a Newton step at every
     /// iterate.
     pub chord_steps: bool,
+    /// Try the full-space Newton step (one solve of the KKT system for `[-grad f; -c]`)
+    /// before the composite one, at the start and after each accepted full Newton step; it
+    /// is taken when the KKT system's inertia shows the Hessian positive definite on the
+    /// constraints' null space and it fits the radius: then it is the composite step
+    /// itself, for one KKT solve instead of the normal step's two normal-equation solves and
+    /// the tangential step's KKT solve (the default). `false` always takes the composite
+    /// step.
+    pub full_space_steps: bool,
 }
 
 /// One iteration of a solve, kept when [`SolverOptions::record_history`] is set.
@@ -200,6 +208,8 @@ pub struct IterationRecord {
     /// Whether the step reused the previous iterate's Hessian and KKT factorization
     /// ([`SolverOptions::chord_steps`]).
     pub chord: bool,
+    /// Whether the step was the full-space Newton step ([`SolverOptions::full_space_steps`]).
+    pub full_space: bool,
 }
 
 impl Default for SolverOptions {
@@ -213,6 +223,7 @@ impl Default for SolverOptions {
             shape_tolerance: 0.0,
             warm_start: false,
             chord_steps: true,
+            full_space_steps: true,
         }
     }
 }

@@ -815,6 +815,25 @@ impl BandLu {
         true
     }
 
+    /// The number of negative pivots of `D` when the last factorization is a checked
+    /// `L D L^T` (its first solve's residual passed), `None` otherwise (the LU fallback, or
+    /// not solved yet). By Sylvester's law of inertia it is the number of negative
+    /// eigenvalues of `A`.
+    pub fn negative_pivots(&self) -> Option<usize> {
+        if !(self.ok && self.symmetric && self.checked) {
+            return None;
+        }
+        let stride = self.kl + 1;
+        Some(
+            self.ldl
+                .iter()
+                .step_by(stride)
+                .take(self.n)
+                .filter(|&&d| d < 0.0)
+                .count(),
+        )
+    }
+
     /// `x = A^{-1} x` in place by the symmetric factorization (in its elimination order).
     fn solve_symmetric(&mut self, x: &mut [f64]) {
         if self.order.is_empty() {

@@ -500,6 +500,47 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
     true
 }
 
+/// The full-space Newton step, `[W A^T; A 0] [d; y] = -[g; c]` (the gauge rows' part zero),
+/// into `ws.vectors` as a tangential step `t = d` after a zero normal step (`linear = g`,
+/// `product = W d`), when it is the step the composite one would be: the KKT system's
+/// inertia certifies that `W` is positive definite on the null space of the rows, and `d`
+/// fits the radius. The normal step `v` (the minimum-norm solution of `A v = -c`) is the
+/// range-space part of `d` and the Newton tangential step its null-space part, so the
+/// composite step is `d` whenever neither is cut; `d` inside the radius is the exact
+/// minimizer of the model on the linearized constraints. One KKT solve instead of the
+/// normal equations' two and the tangential step's one.
+///
+/// Factors the KKT system (for the composite step's reuse when `false`).
+fn full_newton_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
+    ws.kkt_shift = 0.0;
+    ws.kkt_factored = ws
+        .kkt
+        .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref());
+    if !ws.kkt_factored {
+        return false;
+    }
+    let vec = &mut ws.vectors;
+    for (r, g) in vec.residual.iter_mut().zip(&ws.gradient) {
+        *r = -g;
+    }
+    for (r, c) in ws.constraint_scratch.iter_mut().zip(&ws.constraints) {
+        *r = -c;
+    }
+    if !ws
+        .kkt
+        .solve_with_rows(&vec.residual, &ws.constraint_scratch, &mut vec.t)
+        || !ws.kkt.minimizes_on_null_space()
+        || norm(&vec.t) > radius
+    {
+        return false;
+    }
+    vec.v.fill(0.0);
+    vec.linear.copy_from_slice(&ws.gradient);
+    ws.hessian.mul_vec(&vec.t, &mut vec.product);
+    ws.newton_full = true;
+    true
+}
+
 /// Steihaug's projected CG for `min r0^T t + t^T W t / 2` on the null space within `radius`,
 /// into `ws.vectors.t`.
 fn tangential_step(ws: &mut SolverWorkspace, radius: f64) {
@@ -767,6 +808,10 @@ pub fn solve<P: Problem>(
     let mut chord = false;
     let mut newton_steps = [f64::INFINITY; 2];
     let mut contraction = f64::INFINITY;
+    // The next fresh model tries the full-space Newton step first ([`full_newton_step`]):
+    // at the start, and after an accepted step that was the full Newton step (one that
+    // the radius cut predicts another, and the attempt would cost a KKT solve).
+    let mut try_full = options.full_space_steps;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
     let mut settled_converged = false;
     for iteration in restoration_steps..=options.max_iterations {
@@ -852,8 +897,11 @@ pub fn solve<P: Problem>(
                 problem.add_retraction_curvature(&ws.x, &ws.lagrangian_gradient, &mut ws.hessian);
             }
         }
-        normal_step(ws, NORMAL_SHARE * radius);
-        {
+        let refactor = std::mem::replace(&mut fresh, false) && !chord;
+        ws.newton_full = false;
+        let full = refactor && try_full && full_newton_step(ws, radius);
+        if !full {
+            normal_step(ws, NORMAL_SHARE * radius);
             let vec = &mut ws.vectors;
             ws.hessian.mul_vec(&vec.v, &mut vec.linear);
             // A chord step's system has the last iterate's rows: its right-hand side is the
@@ -868,13 +916,12 @@ pub fn solve<P: Problem>(
             for (l, g) in vec.linear.iter_mut().zip(base) {
                 *l += g;
             }
-        }
-        let v_sq = dot(&ws.vectors.v, &ws.vectors.v);
-        let t_radius = (radius * radius - v_sq).max(0.0).sqrt();
-        let refactor = std::mem::replace(&mut fresh, false) && !chord;
-        ws.newton_full = false;
-        if !newton_tangential_step(ws, t_radius, refactor) {
-            tangential_step(ws, t_radius);
+            let v_sq = dot(&vec.v, &vec.v);
+            let t_radius = (radius * radius - v_sq).max(0.0).sqrt();
+            // (A failed full-space step has factored the system already.)
+            if !newton_tangential_step(ws, t_radius, refactor && !try_full) {
+                tangential_step(ws, t_radius);
+            }
         }
         if chord {
             // The old factorization's step is tangent to the old constraints, and the
@@ -1050,6 +1097,7 @@ pub fn solve<P: Problem>(
                 accepted,
                 second_order_correction: corrected,
                 chord,
+                full_space: full,
             });
         }
         if !accepted && chord {
@@ -1071,6 +1119,7 @@ pub fn solve<P: Problem>(
         }
         chord = false;
         if accepted {
+            try_full = ws.newton_full && options.full_space_steps;
             // A full Newton step that barely moved the solution: the last one needed.
             let settled = options.shape_tolerance > 0.0
                 && ws.newton_full
