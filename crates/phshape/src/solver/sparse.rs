@@ -209,6 +209,27 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     (sums[0] + sums[2]) + (sums[1] + sums[3]) + tail
 }
 
+/// `max_i |v_i|` (0 for an empty slice; NaN entries are passed over, as by `f64::max`), in
+/// four interleaved lanes: `f64::max`'s NaN rule keeps a single fold from vectorizing, and
+/// the symmetric factorization takes one per pivot column.
+pub(crate) fn max_abs(v: &[f64]) -> f64 {
+    let chunks = v.chunks_exact(4);
+    let mut largest = chunks.remainder().iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let mut lanes = [0.0f64; 4];
+    for chunk in chunks {
+        for k in 0..4 {
+            let a = chunk[k].abs();
+            if a > lanes[k] {
+                lanes[k] = a;
+            }
+        }
+    }
+    for lane in lanes {
+        largest = largest.max(lane);
+    }
+    largest
+}
+
 /// A symmetric `n x n` matrix with `bandwidth` sub-diagonals (lower band stored by columns).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SymmetricBand {
@@ -467,7 +488,7 @@ pub struct BandLu {
 /// Whether the first entry of a column (its pivot, the rest below it) passes
 /// [`SYMMETRIC_PIVOT`].
 fn acceptable_pivot(column: &[f64]) -> bool {
-    let largest = column.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let largest = max_abs(column);
     column[0].abs() > SYMMETRIC_PIVOT * largest && column[0].is_finite()
 }
 

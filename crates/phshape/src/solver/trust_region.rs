@@ -32,7 +32,7 @@
 
 use super::hessian::Hessian;
 use super::kkt::{LiftedKkt, NormalEquations};
-use super::sparse::{dot, BandCholesky, RowWindows, SymmetricBand};
+use super::sparse::{dot, max_abs, BandCholesky, RowWindows, SymmetricBand};
 use super::{IterationRecord, Problem, SolverOptions, SolverReport, Termination};
 
 /// Share of the radius the normal step may use.
@@ -275,10 +275,6 @@ impl SolverWorkspace {
     pub fn history(&self) -> &[IterationRecord] {
         &self.history
     }
-}
-
-fn max_abs(v: &[f64]) -> f64 {
-    v.iter().fold(0.0, |m, x| m.max(x.abs()))
 }
 
 fn norm(v: &[f64]) -> f64 {
