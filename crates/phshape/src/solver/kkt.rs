@@ -767,7 +767,14 @@ impl LiftedKkt {
         // are summed once per pair of unknowns. (Column `j` of the band holds the entries
         // `(i, j)`, `i >= j`: their transposes `(j, i)` are the upper ones.)
         let upper = self.dense_chain;
+        // The dense system's order is the identity: the upper triangle's row `j` from
+        // column `j` on is the band's column `j`, added whole.
+        let whole_columns = upper && !self.any_eliminated;
         for j in 0..n {
+            if whole_columns {
+                self.lu.add_to_row(j, j, 1.0, w.band.column(j));
+                continue;
+            }
             if self.eliminated[j] {
                 let column = w.band.column(j);
                 self.pivots[j] = column[0];

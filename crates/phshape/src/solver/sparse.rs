@@ -214,7 +214,10 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// the symmetric factorization takes one per pivot column.
 pub(crate) fn max_abs(v: &[f64]) -> f64 {
     let chunks = v.chunks_exact(4);
-    let mut largest = chunks.remainder().iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let mut largest = chunks
+        .remainder()
+        .iter()
+        .fold(0.0f64, |m, x| m.max(x.abs()));
     let mut lanes = [0.0f64; 4];
     for chunk in chunks {
         for k in 0..4 {
