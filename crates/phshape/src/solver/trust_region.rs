@@ -15,6 +15,12 @@
 //!   curvature is common and Steihaug's method needed hundreds of projected products per
 //!   step; a shifted step along negative curvature goes to the boundary.
 //!
+//! When the composite step would be the Newton-KKT step itself (neither part cut), it is
+//! found with one solve of the full KKT system for `[-g; -c]` instead
+//! ([`SolverOptions::full_space_steps`]): tried at the start and after every accepted full
+//! Newton step, taken when the KKT matrix's inertia (from its `L D L^T` pivots) certifies
+//! `W` positive definite on the null space of the rows and the step fits the radius.
+//!
 //! The trial point is the problem's retraction of `x + d` ([`Problem::retract`]; by default
 //! `x + d` itself), and the model's Hessian carries the retraction's own second-order term
 //! ([`Problem::add_retraction_curvature`]).
