@@ -320,8 +320,8 @@ mod tests {
     }
 
     /// Exact tracked frames take the full-space Newton step wherever the composite step was
-    /// the full Newton step (`SolverOptions::full_space_steps`): every step but the chord
-    /// steps (and, at N = 25, some warm starts' first), as many iterations as the composite
+    /// the full Newton step (`SolverOptions::full_space_steps`), chord steps included: every
+    /// step but, at N = 25, some warm starts' first; as many iterations as the composite
     /// steps alone, the same knots.
     #[test]
     fn full_space_steps_are_the_composite_newton_steps() {
@@ -333,12 +333,12 @@ mod tests {
                 composite.solver.full_space_steps = false;
                 track_side_by_side(n, sensors, [&full, &composite], |trackers, iterations| {
                     let history = trackers[0].history();
-                    // Every step after the first is full-space or chord, never both; so is
-                    // the first at N = 3 (at N = 25 a warm start's first model, without the
-                    // constraints' curvature, may have a direction of negative curvature on
-                    // the null space: the composite step's check along its own direction
-                    // passes it, the inertia does not).
-                    let full_space = |h: &IterationRecord| h.accepted && h.full_space != h.chord;
+                    // Every step after the first is full-space; so is the first at N = 3 (at
+                    // N = 25 a warm start's first model, without the constraints' curvature,
+                    // may have a direction of negative curvature on the null space: the
+                    // composite step's check along its own direction passes it, the
+                    // inertia does not).
+                    let full_space = |h: &IterationRecord| h.accepted && h.full_space;
                     assert!(
                         history.iter().skip(usize::from(n > 3)).all(full_space),
                         "N = {n} {sensors:?}: {history:?}"
@@ -348,6 +348,30 @@ mod tests {
                 });
             }
         }
+    }
+
+    /// A cold N = 25 vision solve's chord step (the lifted markers' links are strongly
+    /// curved): the full-space chord step from the old factorization would leave the new
+    /// rows a linearized violation above a tenth of the tolerance, so the composite chord
+    /// step, projected onto the new rows, is taken, and the solve ends in as many
+    /// iterations as with composite steps alone.
+    #[test]
+    fn a_chord_step_off_the_new_constraints_is_the_composite_one() {
+        let mut options = crate::benchmark::estimate_only();
+        options.solver.record_history = true;
+        let mut composite = options.clone();
+        composite.solver.full_space_steps = false;
+        let case = crate::benchmark::Case::new(25, Sensors::Vision, false, &options).unwrap();
+        let [full, composite] = [&options, &composite].map(|o| case.solve(o).unwrap().report);
+        assert_eq!(full.status, Status::Converged);
+        let chords: Vec<_> = full.history.iter().filter(|h| h.chord).collect();
+        assert_eq!(chords.len(), 1, "{:?}", full.history);
+        assert!(
+            !chords[0].full_space && chords[0].accepted,
+            "{:?}",
+            chords[0]
+        );
+        assert_eq!(full.iterations, composite.iterations);
     }
 
     /// Two passes over the benchmark's noisy N = 3 frames: every frame converges. (One

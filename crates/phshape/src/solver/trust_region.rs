@@ -513,16 +513,28 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
 /// normal equations' two and the tangential step's one.
 ///
 /// Factors the KKT system (for the composite step's reuse when `false`).
-fn full_newton_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
-    ws.kkt_shift = 0.0;
-    ws.kkt_factored = ws
-        .kkt
-        .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref());
-    if !ws.kkt_factored {
+///
+/// With `chord_tolerance`, a chord step instead: the last factorization (of the previous
+/// iterate) for `[-grad L; -c]`, `grad L` the Lagrangian gradient at this iterate (see the
+/// composite chord step in [`solve`]). Its `d` meets the old rows' linearization; it is
+/// taken when the new rows' linearized violation `|c + J d|_inf` is below
+/// `chord_tolerance`, as the composite chord step's projection would make it.
+fn full_newton_step(ws: &mut SolverWorkspace, radius: f64, chord_tolerance: Option<f64>) -> bool {
+    if chord_tolerance.is_none() {
+        ws.kkt_shift = 0.0;
+        ws.kkt_factored = ws
+            .kkt
+            .factor(&ws.hessian, &ws.kkt_rows, ws.orbit.as_deref());
+    }
+    if !ws.kkt_factored || ws.kkt_shift != 0.0 {
         return false;
     }
+    let base = match chord_tolerance {
+        Some(_) => &ws.lagrangian_gradient,
+        None => &ws.gradient,
+    };
     let vec = &mut ws.vectors;
-    for (r, g) in vec.residual.iter_mut().zip(&ws.gradient) {
+    for (r, g) in vec.residual.iter_mut().zip(base) {
         *r = -g;
     }
     for (r, c) in ws.constraint_scratch.iter_mut().zip(&ws.constraints) {
@@ -536,8 +548,19 @@ fn full_newton_step(ws: &mut SolverWorkspace, radius: f64) -> bool {
     {
         return false;
     }
+    if let Some(tolerance) = chord_tolerance {
+        ws.jacobian.mul_vec(&vec.t, &mut ws.constraint_scratch);
+        let violation = ws
+            .constraint_scratch
+            .iter()
+            .zip(&ws.constraints)
+            .fold(0.0f64, |m, (jd, c)| m.max((c + jd).abs()));
+        if violation > tolerance || !violation.is_finite() {
+            return false;
+        }
+    }
     vec.v.fill(0.0);
-    vec.linear.copy_from_slice(&ws.gradient);
+    vec.linear.copy_from_slice(base);
     ws.hessian.mul_vec(&vec.t, &mut vec.product);
     ws.newton_full = true;
     true
@@ -901,7 +924,18 @@ pub fn solve<P: Problem>(
         }
         let refactor = std::mem::replace(&mut fresh, false) && !chord;
         ws.newton_full = false;
-        let full = refactor && try_full && full_newton_step(ws, radius);
+        let full = if chord {
+            // (The chord's prediction leaves a tenth of the tolerances: so may its step's
+            // linearized violation.)
+            try_full
+                && full_newton_step(
+                    ws,
+                    radius,
+                    Some(CHORD_MARGIN * options.constraint_tolerance),
+                )
+        } else {
+            refactor && try_full && full_newton_step(ws, radius, None)
+        };
         if !full {
             normal_step(ws, NORMAL_SHARE * radius);
             let vec = &mut ws.vectors;
@@ -925,7 +959,7 @@ pub fn solve<P: Problem>(
                 tangential_step(ws, t_radius);
             }
         }
-        if chord {
+        if chord && !full {
             // The old factorization's step is tangent to the old constraints, and the
             // change of their Jacobian turns it into a linearized violation `|d_{k-1}| |t|`
             // (the lifted markers' links are strongly curved: a cold N = 25 vision solve
