@@ -302,14 +302,19 @@ struct Markers {
     values: RefCell<LinkValues>,
 }
 
-/// The link values `g_l(x)` per link and coordinate, and the window of `x` they were
-/// evaluated on (`window`: the links' columns). A solve asks for them at a trial point (its
-/// objective), then, once the step is accepted, at the same point for the gradient and the
-/// Hessian: each form is evaluated once per point. The targets are not part of it (a tracked
-/// frame's new targets keep the values).
+/// The link values `g_l(x)` and gradients per link and coordinate, and the window of `x`
+/// they were evaluated on (`window`: the links' columns). A solve asks for them at a trial
+/// point (its objective), then, once the step is accepted, at the same point for the
+/// gradient and the Hessian (the chain's rows are the link gradients): each form is
+/// evaluated once per point, its value from its gradient (`q = w . (grad q + g) / 2 + c`).
+/// The targets are not part of it (a tracked frame's new targets keep the values).
 #[derive(Clone, Debug, Default)]
 struct LinkValues {
     values: Vec<f64>,
+    /// The link gradients on their windows, one after the other (row `axes * l + a` from
+    /// `starts[axes * l + a]`).
+    gradients: Vec<f64>,
+    starts: Vec<usize>,
     /// `x[window]` when `values` were computed; empty: none are.
     at: Vec<f64>,
     window: std::ops::Range<usize>,
@@ -359,8 +364,43 @@ impl Markers {
         let values = self.values.get_mut();
         values.window = first.unwrap_or(0)..end.unwrap_or(0);
         values.values.resize(self.links.len() * 3, 0.0);
+        values.starts.clear();
+        let mut total = 0;
+        for (_, forms) in &self.links {
+            for form in &forms[..self.axes] {
+                values.starts.push(total);
+                total += form.len();
+            }
+        }
+        values.gradients.resize(total, 0.0);
         values.at.clear();
         values.at.reserve(values.window.len());
+    }
+
+    /// The link values and gradients at `x`, computed unless they are at `x` already.
+    fn link_values(&self, x: &[f64]) -> std::cell::RefMut<'_, LinkValues> {
+        let a = self.axes;
+        let mut cache = self.values.borrow_mut();
+        let LinkValues {
+            values,
+            gradients,
+            starts,
+            at,
+            window,
+        } = &mut *cache;
+        let seen = &x[window.clone()];
+        if at.is_empty() || at.as_slice() != seen {
+            for (l, (_, forms)) in self.links.iter().enumerate() {
+                for (axis, form) in forms[..a].iter().enumerate() {
+                    let row = a * l + axis;
+                    let gradient = &mut gradients[starts[row]..starts[row] + form.len()];
+                    values[row] = form.value_and_window_gradient(x, gradient);
+                }
+            }
+            at.clear();
+            at.extend_from_slice(seen);
+        }
+        cache
     }
 
     /// The positions of `frame`'s markers (the same seen knots) as the targets.
@@ -380,18 +420,8 @@ impl Markers {
     /// The residuals at `x` into `r` (row `axes * l + a`); returns `sum |r|^2`.
     fn residuals(&self, x: &[f64], r: &mut [f64]) -> f64 {
         let a = self.axes;
-        let mut cache = self.values.borrow_mut();
-        let LinkValues { values, at, window } = &mut *cache;
-        let seen = &x[window.clone()];
-        if at.is_empty() || at.as_slice() != seen {
-            for (l, (_, forms)) in self.links.iter().enumerate() {
-                for axis in 0..a {
-                    values[a * l + axis] = forms[axis].value(x);
-                }
-            }
-            at.clear();
-            at.extend_from_slice(seen);
-        }
+        let cache = self.link_values(x);
+        let values = &cache.values;
         let mut position = [0.0; 3];
         let mut total = 0.0;
         for (l, (j, _)) in self.links.iter().enumerate() {
@@ -428,9 +458,18 @@ impl Markers {
     fn add_gradient(&self, x: &[f64], gradient: &mut [f64]) {
         let mut s = self.scratch.borrow_mut();
         self.suffix_sums(x, &mut s);
+        let cache = self.link_values(x);
         for (l, (_, forms)) in self.links.iter().enumerate() {
-            for axis in 0..self.axes {
-                forms[axis].add_gradient(x, s[self.axes * l + axis], gradient);
+            for (axis, form) in forms[..self.axes].iter().enumerate() {
+                let row = self.axes * l + axis;
+                let link = &cache.gradients[cache.starts[row]..cache.starts[row] + form.len()];
+                let scale = s[row];
+                for (g, v) in gradient[form.offset()..form.offset() + form.len()]
+                    .iter_mut()
+                    .zip(link)
+                {
+                    *g += scale * v;
+                }
             }
         }
     }
@@ -451,11 +490,16 @@ impl Markers {
         let chain = &mut hessian.chain;
         chain.weights_mut().fill(self.weight);
         let rows = chain.rows_mut();
+        let cache = self.link_values(x);
         for (l, (_, forms)) in self.links.iter().enumerate() {
             for (axis, form) in forms.iter().take(self.axes).enumerate() {
-                let (start, window) = rows.window_mut(self.axes * l + axis);
+                let row = self.axes * l + axis;
+                let (start, window) = rows.window_mut(row);
                 window.fill(0.0);
-                form.add_gradient_to_window(x, 1.0, start, window);
+                let at = form.offset() - start;
+                window[at..at + form.len()].copy_from_slice(
+                    &cache.gradients[cache.starts[row]..cache.starts[row] + form.len()],
+                );
             }
         }
     }

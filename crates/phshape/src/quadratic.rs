@@ -128,6 +128,21 @@ impl LocalQuadratic {
         }
     }
 
+    /// The value at `x`, with the gradient on the window (`2 M w + g`, window-local
+    /// indices) into `out` (window length): `q = w . (2 M w + g + g) / 2 + c`, for the
+    /// work of the gradient alone.
+    pub(crate) fn value_and_window_gradient(&self, x: &[f64], out: &mut [f64]) -> f64 {
+        let w = self.window(x);
+        self.window_gradient(w, out);
+        let linear: f64 = self
+            .nonzeros()
+            .linear
+            .iter()
+            .map(|&(i, g)| g * w[i as usize])
+            .sum();
+        self.constant + 0.5 * (crate::solver::dot(w, out) + linear)
+    }
+
     /// The gradient on the window at `x` (`2 M w + g`, window-local indices) into `out`
     /// (window length).
     pub(crate) fn window_gradient_at(&self, x: &[f64], out: &mut [f64]) {
@@ -375,5 +390,12 @@ mod tests {
         let mut hess = nalgebra::DMatrix::zeros(5, 5);
         q.add_hessian(1.0, &mut hess);
         assert_eq!(hess, hess.transpose());
+
+        // The value from the window gradient: `w . (grad q + g) / 2 + c`.
+        let mut window = [0.0; 3];
+        let value = q.value_and_window_gradient(&x, &mut window);
+        assert_eq!(window, [grad[1], grad[2], grad[3]]);
+        assert!((value - q.value(&x)).abs() < 1e-14 * q.value(&x).abs().max(1.0));
+        assert!(q.value(&x).abs() > 1.0, "a value that could be wrong");
     }
 }
