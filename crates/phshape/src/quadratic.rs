@@ -328,13 +328,14 @@ impl LocalQuadratic {
     pub fn add_gradient_outer_product(&self, x: &[f64], scale: f64, hess: &mut impl SymmetricSink) {
         let active = &self.nonzeros().active;
         self.with_window_gradient(x, |gradient| {
-            for &i in active {
+            // (`active` is sorted: each pair once, `j <= i`.)
+            for (k, &i) in active.iter().enumerate() {
                 let gi = scale * gradient[i as usize];
                 if gi == 0.0 {
                     continue;
                 }
-                for &j in active {
-                    hess.add_entry(
+                for &j in &active[..=k] {
+                    hess.add_pair(
                         self.offset + i as usize,
                         self.offset + j as usize,
                         gi * gradient[j as usize],
@@ -353,8 +354,7 @@ impl LocalQuadratic {
         }
         for &(i, j, m) in &nz.off_diagonal {
             let (i, j) = (self.offset + i as usize, self.offset + j as usize);
-            hess.add_entry(i, j, scale * m);
-            hess.add_entry(j, i, scale * m);
+            hess.add_pair(j, i, scale * m);
         }
     }
 }

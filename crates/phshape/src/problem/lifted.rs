@@ -52,6 +52,10 @@ impl SymmetricSink for Mapped<'_> {
     fn add_entry(&mut self, i: usize, j: usize, value: f64) {
         self.band.add_entry(self.to_y[i], self.to_y[j], value);
     }
+
+    fn add_pair(&mut self, i: usize, j: usize, value: f64) {
+        self.band.add_pair(self.to_y[i], self.to_y[j], value);
+    }
 }
 
 /// A noise-aware [`ReconstructionProblem`] with its active markers lifted into unknowns.

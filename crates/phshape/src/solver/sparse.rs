@@ -23,6 +23,14 @@ use nalgebra::DMatrix;
 pub trait SymmetricSink {
     /// Adds `value` at `(i, j)`.
     fn add_entry(&mut self, i: usize, j: usize, value: f64);
+    /// Adds `value` at `(i, j)` and, for `i != j`, at `(j, i)`: both triangles of a
+    /// symmetric update in one call (a band writes its lower entry only).
+    fn add_pair(&mut self, i: usize, j: usize, value: f64) {
+        self.add_entry(i, j, value);
+        if i != j {
+            self.add_entry(j, i, value);
+        }
+    }
 }
 
 impl SymmetricSink for DMatrix<f64> {
@@ -351,6 +359,10 @@ impl SymmetricSink for SymmetricBand {
         if i >= j {
             self.add_lower(i, j, value);
         }
+    }
+
+    fn add_pair(&mut self, i: usize, j: usize, value: f64) {
+        self.add_lower(i.max(j), i.min(j), value);
     }
 }
 
