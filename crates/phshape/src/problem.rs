@@ -544,6 +544,33 @@ pub(crate) struct ReconstructionProblem {
     /// exact estimator: its measurement constraints have several branches): the solver then
     /// keeps plain steps ([`Problem::retract`], [`Problem::shifted_newton`]).
     pub(crate) branch_sensitive: bool,
+    /// The local objective Hessian when it does not depend on `x`.
+    constant_hessian: RefCell<ConstantHessian>,
+}
+
+/// The prior's Hessian and the residuals' Gauss-Newton terms, summed once for every model
+/// while they do not depend on `x`: without the elastic energy, and with affine residual
+/// forms (the IMU directions are linear in `x`), whose curvature is zero and whose gradients
+/// are constant. Made at the first model after the data or the active sensors change
+/// ([`ReconstructionProblem::retarget`], [`ReconstructionProblem::reject`]); a tracked
+/// N = 3 P23 frame summed the same forms three times.
+#[derive(Clone, Debug)]
+struct ConstantHessian {
+    /// The sum, when `constant` (sized with the problem: a tracked frame allocates nothing).
+    band: SymmetricBand,
+    constant: bool,
+    /// Whether `constant` and `band` are current.
+    valid: bool,
+}
+
+impl ConstantHessian {
+    fn new() -> Self {
+        Self {
+            band: SymmetricBand::zeros(0, 0),
+            constant: false,
+            valid: false,
+        }
+    }
 }
 
 impl ReconstructionProblem {
@@ -596,7 +623,7 @@ impl ReconstructionProblem {
                 }
             }
         }
-        Self {
+        let mut problem = Self {
             layout,
             energy,
             energy_weight: 1.0,
@@ -607,7 +634,10 @@ impl ReconstructionProblem {
             constraints,
             kinds,
             branch_sensitive: true,
-        }
+            constant_hessian: RefCell::new(ConstantHessian::new()),
+        };
+        problem.size_constant_hessian();
+        problem
     }
 
     /// The noise-aware (MAP) problem: `min w f + sum_k (r_k / sigma_k)^2 / 2` subject to the
@@ -712,6 +742,7 @@ impl ReconstructionProblem {
                 }
             }
         }
+        problem.size_constant_hessian();
         problem
     }
 
@@ -789,6 +820,7 @@ impl ReconstructionProblem {
             r.active = active;
             found = true;
         }
+        self.constant_hessian.get_mut().valid = false;
         found
     }
 
@@ -864,6 +896,38 @@ impl ReconstructionProblem {
         sink: &mut impl SymmetricSink,
         curvature: bool,
     ) {
+        let mut cache = self.constant_hessian.borrow_mut();
+        if !cache.valid {
+            cache.valid = true;
+            cache.constant = self.elastic.is_empty()
+                && self
+                    .residuals
+                    .iter()
+                    .all(|r| !r.active || r.form.is_affine());
+            if cache.constant {
+                cache
+                    .band
+                    .reshape(self.num_variables(), self.hessian_bandwidth());
+                self.add_local_objective_terms(x, &mut cache.band, false);
+            }
+        }
+        if cache.constant {
+            sink.add_band(&cache.band);
+        } else {
+            self.add_local_objective_terms(x, sink, curvature);
+        }
+    }
+
+    /// Sizes [`ConstantHessian`]'s band for this problem (its constructors' last step).
+    fn size_constant_hessian(&mut self) {
+        let (n, b) = (self.num_variables(), self.hessian_bandwidth());
+        let cache = self.constant_hessian.get_mut();
+        cache.band.reshape(n, b);
+        cache.valid = false;
+    }
+
+    /// [`Self::add_local_objective_hessian`]'s terms, summed.
+    fn add_local_objective_terms(&self, x: &[f64], sink: &mut impl SymmetricSink, curvature: bool) {
         for q in &self.energy {
             q.add_hessian(self.energy_weight, sink);
         }
@@ -900,6 +964,7 @@ impl ReconstructionProblem {
     /// checks), and for the planar mode no z components.
     pub fn retarget(&mut self, frame: &Measurements, unit_mm: f64) {
         self.markers.retarget(frame, unit_mm);
+        self.constant_hessian.get_mut().valid = false;
         let mut previous = None;
         for r in &mut self.residuals {
             let Some(Sensor::Imu { knot }) = r.sensor else {
@@ -1271,9 +1336,11 @@ mod tests {
         m
     }
 
-    /// The markers' link values are kept for the last point: alternating points, a point
-    /// that differs in one coordinate of the links' window and new targets (a tracked
-    /// frame) give the objective and gradient of a problem evaluated there first.
+    /// The markers' link values are kept for the last point, and the constant part of the
+    /// Hessian (prior, IMU Gauss-Newton terms) for the data: alternating points, a point
+    /// that differs in one coordinate of the links' window, new targets and tangents (a
+    /// tracked frame) and a rejected IMU give the objective, gradient and Hessian of a
+    /// problem evaluated there first.
     #[test]
     fn kept_marker_values_follow_the_point_and_the_targets() {
         let layout = spatial(3);
@@ -1287,12 +1354,21 @@ mod tests {
         let x: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let mut y = x.clone();
         y[5] += 1e-3;
+        let multipliers: Vec<f64> = (0..problem.num_constraints())
+            .map(|i| 0.1 * i as f64 - 0.2)
+            .collect();
+        let hessian_at = |problem: &ReconstructionProblem, x: &[f64]| {
+            let mut hessian = problem.hessian_pattern();
+            problem.lagrangian_hessian(x, &multipliers, &mut hessian);
+            hessian.to_dense()
+        };
         let agree = |problem: &ReconstructionProblem, fresh: &ReconstructionProblem, x: &[f64]| {
             assert_eq!(problem.objective(x), fresh.objective(x));
             let (mut g, mut h) = (vec![0.0; n], vec![0.0; n]);
             problem.objective_gradient(x, &mut g);
             fresh.objective_gradient(x, &mut h);
             assert_eq!(g, h);
+            assert_eq!(hessian_at(problem, x), hessian_at(fresh, x));
         };
         for point in [&x, &y, &y, &x] {
             agree(&problem, &build(&m), point);
@@ -1301,9 +1377,17 @@ mod tests {
         let moved = m
             .with_position(1, Vector3::new(0.8, 0.3, -0.2))
             .and_then(|m| m.with_position(3, Vector3::new(2.5, -0.4, 0.6)))
+            .and_then(|m| m.with_tangent(2, Vector3::new(1.0, 0.5, -0.3)))
             .unwrap();
+        let before = hessian_at(&problem, &x);
         problem.retarget(&moved, 1.0);
         agree(&problem, &build(&moved), &x);
+        assert_ne!(hessian_at(&problem, &x), before, "the new tangent's terms");
+        let imu = Sensor::Imu { knot: 1 };
+        assert!(problem.reject(imu));
+        let mut fresh = build(&moved);
+        assert!(fresh.reject(imu));
+        agree(&problem, &fresh, &y);
     }
 
     #[test]

@@ -31,6 +31,16 @@ pub trait SymmetricSink {
             self.add_entry(j, i, value);
         }
     }
+    /// Adds the symmetric matrix `band` (its nonzeros, each pair once).
+    fn add_band(&mut self, band: &SymmetricBand) {
+        for j in 0..band.dim() {
+            for (i, &v) in (j..).zip(band.column(j)) {
+                if v != 0.0 {
+                    self.add_pair(i, j, v);
+                }
+            }
+        }
+    }
 }
 
 impl SymmetricSink for DMatrix<f64> {
@@ -363,6 +373,22 @@ impl SymmetricSink for SymmetricBand {
 
     fn add_pair(&mut self, i: usize, j: usize, value: f64) {
         self.add_lower(i.max(j), i.min(j), value);
+    }
+
+    fn add_band(&mut self, band: &SymmetricBand) {
+        if (band.n, band.bandwidth) == (self.n, self.bandwidth) {
+            for (d, v) in self.data.iter_mut().zip(&band.data) {
+                *d += v;
+            }
+        } else {
+            for j in 0..band.dim() {
+                for (i, &v) in (j..).zip(band.column(j)) {
+                    if v != 0.0 {
+                        self.add_lower(i, j, v);
+                    }
+                }
+            }
+        }
     }
 }
 
