@@ -320,6 +320,13 @@ struct LinkValues {
     window: std::ops::Range<usize>,
 }
 
+impl LinkValues {
+    /// Row `row`'s link gradient (its form's window, `len` long).
+    fn gradient(&self, row: usize, len: usize) -> &[f64] {
+        &self.gradients[self.starts[row]..self.starts[row] + len]
+    }
+}
+
 impl Markers {
     fn new(layout: Layout, knots: Vec<usize>, targets: Vec<[f64; 3]>, weight: f64) -> Self {
         let axes = match layout.mode {
@@ -462,11 +469,10 @@ impl Markers {
         for (l, (_, forms)) in self.links.iter().enumerate() {
             for (axis, form) in forms[..self.axes].iter().enumerate() {
                 let row = self.axes * l + axis;
-                let link = &cache.gradients[cache.starts[row]..cache.starts[row] + form.len()];
                 let scale = s[row];
                 for (g, v) in gradient[form.offset()..form.offset() + form.len()]
                     .iter_mut()
-                    .zip(link)
+                    .zip(cache.gradient(row, form.len()))
                 {
                     *g += scale * v;
                 }
@@ -497,9 +503,7 @@ impl Markers {
                 let (start, window) = rows.window_mut(row);
                 window.fill(0.0);
                 let at = form.offset() - start;
-                window[at..at + form.len()].copy_from_slice(
-                    &cache.gradients[cache.starts[row]..cache.starts[row] + form.len()],
-                );
+                window[at..at + form.len()].copy_from_slice(cache.gradient(row, form.len()));
             }
         }
     }
@@ -911,6 +915,7 @@ impl ReconstructionProblem {
                 self.add_local_objective_terms(x, &mut cache.band, false);
             }
         }
+        // (Affine residual forms have no curvature term: `curvature` changes nothing then.)
         if cache.constant {
             sink.add_band(&cache.band);
         } else {

@@ -129,8 +129,8 @@ impl LocalQuadratic {
     }
 
     /// The value at `x`, with the gradient on the window (`2 M w + g`, window-local
-    /// indices) into `out` (window length): `q = w . (2 M w + g + g) / 2 + c`, for the
-    /// work of the gradient alone.
+    /// indices) into `out` (window length): `q = w . (grad q + g) / 2 + c`, for the work of
+    /// the gradient alone.
     pub(crate) fn value_and_window_gradient(&self, x: &[f64], out: &mut [f64]) -> f64 {
         let w = self.window(x);
         self.window_gradient(w, out);

@@ -175,13 +175,13 @@ pub struct SolverOptions {
     /// `CHORD_MARGIN` in `solver/trust_region.rs`). `false` takes a Newton step at every
     /// iterate.
     pub chord_steps: bool,
-    /// Try the full-space Newton step (one solve of the KKT system for `[-grad f; -c]`)
-    /// before the composite one, at the start and after each accepted full Newton step; it
-    /// is taken when the KKT system's inertia shows the Hessian positive definite on the
-    /// constraints' null space and it fits the radius: then it is the composite step
-    /// itself, for one KKT solve instead of the normal step's two normal-equation solves and
-    /// the tangential step's KKT solve (the default). `false` always takes the composite
-    /// step.
+    /// Try the full-space Newton step (one solve of the KKT system for `[-grad f; -c]`; for
+    /// a chord step, of the last one for `[-grad L; -c]`) before the composite one, at the
+    /// start and after each accepted full Newton step; it is taken when the KKT system's
+    /// inertia shows the Hessian positive definite on the constraints' null space and it
+    /// fits the radius: then it is the composite step itself, for one KKT solve instead of
+    /// the normal step's two normal-equation solves and the tangential step's KKT solve (the
+    /// default). `false` always takes the composite step.
     pub full_space_steps: bool,
 }
 

@@ -32,12 +32,20 @@ pub trait SymmetricSink {
         }
     }
     /// Adds the symmetric matrix `band` (its nonzeros, each pair once).
-    fn add_band(&mut self, band: &SymmetricBand) {
-        for j in 0..band.dim() {
-            for (i, &v) in (j..).zip(band.column(j)) {
-                if v != 0.0 {
-                    self.add_pair(i, j, v);
-                }
+    fn add_band(&mut self, band: &SymmetricBand)
+    where
+        Self: Sized,
+    {
+        add_band_entries(self, band);
+    }
+}
+
+/// [`SymmetricSink::add_band`] entry by entry.
+fn add_band_entries(sink: &mut impl SymmetricSink, band: &SymmetricBand) {
+    for j in 0..band.dim() {
+        for (i, &v) in (j..).zip(band.column(j)) {
+            if v != 0.0 {
+                sink.add_pair(i, j, v);
             }
         }
     }
@@ -381,13 +389,7 @@ impl SymmetricSink for SymmetricBand {
                 *d += v;
             }
         } else {
-            for j in 0..band.dim() {
-                for (i, &v) in (j..).zip(band.column(j)) {
-                    if v != 0.0 {
-                        self.add_lower(i, j, v);
-                    }
-                }
-            }
+            add_band_entries(self, band);
         }
     }
 }

@@ -833,9 +833,10 @@ pub fn solve<P: Problem>(
     let mut chord = false;
     let mut newton_steps = [f64::INFINITY; 2];
     let mut contraction = f64::INFINITY;
-    // The next fresh model tries the full-space Newton step first ([`full_newton_step`]):
-    // at the start, and after an accepted step that was the full Newton step (one that
-    // the radius cut predicts another, and the attempt would cost a KKT solve).
+    // The next fresh model (or chord step) tries the full-space Newton step first
+    // ([`full_newton_step`]): at the start, and after an accepted step that was the full
+    // Newton step (after a step the radius cut, the next would mostly not fit either, and
+    // the attempt costs a KKT solve).
     let mut try_full = options.full_space_steps;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
     let mut settled_converged = false;
