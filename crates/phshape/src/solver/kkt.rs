@@ -1265,6 +1265,8 @@ mod tests {
                 }
             }
         }
+        // (Printed for `docs/performance.md`: `cargo test -p phshape --lib inertia -- --nocapture`.)
+        eprintln!("{seen_true} certified, {seen_false} refused, {unknown} unknown");
         assert!(
             seen_true >= 20 && seen_false >= 20 && unknown <= 20,
             "{seen_true} certified, {seen_false} refused, {unknown} unknown"
