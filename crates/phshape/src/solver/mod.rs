@@ -171,8 +171,8 @@ pub struct SolverOptions {
     /// `reconstruct_from`.
     pub warm_start: bool,
     /// Reuse the last Hessian and KKT factorization for one step when the Newton steps so
-    /// far predict that this chord step meets the tolerances too (the default; see
-    /// `CHORD_MARGIN` in `solver/trust_region.rs`). `false` takes a Newton step at every
+    /// far predict that this chord step (nearly) meets the tolerances too (the default; see
+    /// `CHORD_PREDICTION` in `solver/trust_region.rs`). `false` takes a Newton step at every
     /// iterate.
     pub chord_steps: bool,
     /// Try the full-space Newton step (one solve of the KKT system for `[-grad f; -c]`; for

@@ -88,17 +88,24 @@ const SOC_STEPS: usize = 3;
 const MAX_STEP_ROTATION: f64 = 1.0;
 
 /// A chord step (the last Hessian and KKT factorization reused at the next iterate) is
-/// taken when it is predicted to leave at most this share of the tolerances.
+/// taken when it is predicted to leave at most this multiple of the tolerances.
 ///
 /// After three accepted full Newton steps `d_{k-2}, d_{k-1}, d_k` whose constants
 /// `C = |d_{k-1}| / |d_{k-2}|^2` and `|d_k| / |d_{k-1}|^2` agree within
 /// [`CHORD_CONSISTENCY`] (Newton's quadratic phase, seen twice), a step from the
 /// factorization `|d_k|` away contracts the residuals by about `C |d_k|` instead of squaring
-/// them; when the residuals times that factor are below this share of the tolerances, the
-/// chord step converges too, for no Hessian and no factorization (12 % of the instructions
-/// of an exact N = 3 tracked vision frame). Where the constants disagree (exact tracked
-/// frames at N >= 25, where Newton's constant grows along a solve) no chord is tried: one
-/// predicted from the last two steps alone fell short there.
+/// them; when the residuals times that factor are below this multiple of the tolerances, the
+/// chord step is taken, for no Hessian and no factorization (12 % of the instructions of an
+/// exact N = 3 tracked vision frame). The prediction takes the larger constant, and
+/// Newton's constant falls as a solve settles: an exact tracked N = 3 fusion frame's chord,
+/// predicted to leave 1.4 times the tolerances, converged (stop 20). A chord that falls
+/// short is followed by a Newton step. Where the constants disagree (exact tracked frames at
+/// N >= 25, where Newton's constant grows along a solve) no chord is tried: one predicted
+/// from the last two steps alone fell short there.
+const CHORD_PREDICTION: f64 = 3.0;
+/// The largest linearized violation of the new rows, as a share of the constraint
+/// tolerance, that a full-space chord step may leave; above it the chord's tangential part
+/// is projected onto the new rows ([`full_newton_step`]).
 const CHORD_MARGIN: f64 = 0.1;
 /// The largest ratio of the two Newton constants that counts as agreement.
 const CHORD_CONSISTENCY: f64 = 3.0;
@@ -828,7 +835,7 @@ pub fn solve<P: Problem>(
     // After a rejected step the iterate and its multipliers are unchanged: the Hessian and
     // the KKT factorization are reused, and only the steps for the smaller radius are solved.
     let mut fresh = true;
-    // The next step is a chord step ([`CHORD_MARGIN`]); the norms of the last two accepted
+    // The next step is a chord step ([`CHORD_PREDICTION`]); the norms of the last two accepted
     // full Newton steps in a row, and the predicted contraction of a chord step after them.
     let mut chord = false;
     let mut newton_steps = [f64::INFINITY; 2];
@@ -903,7 +910,7 @@ pub fn solve<P: Problem>(
             // contract by `contraction`.
             let left = (violation / options.constraint_tolerance)
                 .max(optimality / (options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)));
-            chord = options.chord_steps && contraction * left <= CHORD_MARGIN;
+            chord = options.chord_steps && contraction * left <= CHORD_PREDICTION;
         }
         if fresh && !chord {
             let first = iteration == restoration_steps;
@@ -926,8 +933,8 @@ pub fn solve<P: Problem>(
         let refactor = std::mem::replace(&mut fresh, false) && !chord;
         ws.newton_full = false;
         let full = if chord {
-            // (The chord's prediction leaves a tenth of the tolerances: so may its step's
-            // linearized violation.)
+            // (A tenth of the tolerance for the new rows' linearized violation: the step
+            // leaves the rest of the constraints' residual to their curvature.)
             try_full
                 && full_newton_step(
                     ws,
