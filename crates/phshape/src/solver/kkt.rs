@@ -392,6 +392,8 @@ pub(super) struct LiftedKkt {
     /// The rows of `A` when `position` was made.
     num_rows: usize,
     full: Vec<f64>,
+    /// `y . rows` of the last [`Self::solve_with_rows`] ([`Self::rows_work`]).
+    rows_work: f64,
     /// Whether each unknown is eliminated ([`Hessian::diagonal`]), the nearest kept unknown
     /// at or below and at or above each index, and the pivots `W_pp` of the eliminated ones.
     eliminated: Vec<bool>,
@@ -907,13 +909,25 @@ impl LiftedKkt {
                 m[0][0] * v[0] + m[0][1] * v[1],
                 m[1][0] * v[0] + m[1][1] * v[1],
             ];
-            for (j, out) in full[..n].iter_mut().enumerate() {
+            // (The leading rows' multipliers too, for `rows_work`.)
+            let corrected = n + rows.len();
+            for (j, out) in full[..corrected].iter_mut().enumerate() {
                 *out -= coef[0] * self.z[0][j] + coef[1] * self.z[1][j];
             }
         }
         t.copy_from_slice(&full[..n]);
+        self.rows_work = dot(rows, &full[n..n + rows.len()]);
         self.full = full;
         t.iter().all(|v| v.is_finite())
+    }
+
+    /// `y . rows` for the multipliers `y` of `A`'s leading rows in the last
+    /// [`Self::solve_with_rows`]. The solved system's first block row is `W t + A^T y = rhs`
+    /// and its second `A t = [rows; 0]`, so the model's curvature along its solution is
+    /// `t^T W t = rhs . t - y . rows`, without a product with `W` (the lifted chain's rows
+    /// give `G^T T^{-1} G t`, the chain's part of `W t`, in the same way).
+    pub fn rows_work(&self) -> f64 {
+        self.rows_work
     }
 }
 
@@ -1271,6 +1285,52 @@ mod tests {
             seen_true >= 20 && seen_false >= 20 && unknown <= 20,
             "{seen_true} certified, {seen_false} refused, {unknown} unknown"
         );
+    }
+
+    #[test]
+    fn the_multipliers_give_the_curvature_along_the_solution() {
+        // `t^T W t = rhs . t - y . rows` (`rows_work`) for the dense system, the band with a
+        // lifted chain and the Woodbury orbit, eliminated diagonal unknowns, and the local
+        // gauge row alone; indefinite Hessians too (shift 0).
+        let mut checked = 0;
+        for seed in 0..6u64 {
+            for shift in [0.0, 30.0] {
+                for case in 0..4 {
+                    let (mut w, a, orbit) = match case {
+                        0 | 1 | 3 => {
+                            let (w, a) = system(if case == 0 { 3 } else { 12 }, seed);
+                            let (_, orbit) = with_dense_last_row(&a, seed + 100);
+                            (w, a, orbit)
+                        }
+                        _ => system_with_positions(12, seed),
+                    };
+                    let n = w.dim();
+                    for i in (0..n).filter(|i| !w.diagonal.contains(i)) {
+                        w.band.add_lower(i, i, shift);
+                    }
+                    let mut kkt = LiftedKkt::default();
+                    let orbit = (case != 3).then_some(orbit.as_slice());
+                    if !kkt.factor(&w, &a, orbit) {
+                        continue;
+                    }
+                    let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+                    let rows: Vec<f64> = (0..a.nrows() - 1).map(|i| (i as f64).sin()).collect();
+                    let mut t = vec![0.0; n];
+                    assert!(kkt.solve_with_rows(&rhs, &rows, &mut t));
+                    let dense_t = DVector::from_column_slice(&t);
+                    let direct = dense_t.dot(&(w.to_dense() * &dense_t));
+                    let from_multipliers =
+                        dense_t.dot(&DVector::from_column_slice(&rhs)) - kkt.rows_work();
+                    let scale = direct.abs().max(dense_t.norm_squared());
+                    assert!(
+                        (direct - from_multipliers).abs() < 1e-9 * scale,
+                        "seed {seed}, shift {shift}, case {case}: {direct} vs {from_multipliers}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked >= 40, "{checked} systems checked");
     }
 
     #[test]

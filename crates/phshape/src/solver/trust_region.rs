@@ -172,8 +172,11 @@ pub struct SolverWorkspace {
     /// Shifted Newton steps in a row that were short ([`SHIFTED_MIN_SHARE`]).
     short_shifted: usize,
     /// Whether the last tangential step was the full Newton step (inside the radius);
-    /// `vectors.product` then holds `W t`.
+    /// `vectors.product` then holds `W t`, or, after a full-space step, `step_curvature`
+    /// its `t^T W t`.
     newton_full: bool,
+    /// `t^T W t` of the last full-space step ([`full_newton_step`]).
+    step_curvature: f64,
     /// The trust radius of the last solve's final iteration (0 before any solve).
     last_radius: f64,
     trial_x: Vec<f64>,
@@ -248,6 +251,7 @@ impl SolverWorkspace {
             fast_steps: false,
             short_shifted: 0,
             newton_full: false,
+            step_curvature: 0.0,
             last_radius: 0.0,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
@@ -567,8 +571,8 @@ fn full_newton_step(ws: &mut SolverWorkspace, radius: f64, chord_tolerance: Opti
         }
     }
     vec.v.fill(0.0);
-    vec.linear.copy_from_slice(base);
-    ws.hessian.mul_vec(&vec.t, &mut vec.product);
+    // `rhs . t - y . rows` ([`LiftedKkt::rows_work`]): no product with `W`.
+    ws.step_curvature = -dot(base, &vec.t) - ws.kkt.rows_work();
     ws.newton_full = true;
     true
 }
@@ -1011,21 +1015,27 @@ pub fn solve<P: Problem>(
             .map(|(jd, c)| (c + jd).powi(2))
             .sum::<f64>()
             .sqrt();
-        if ws.newton_full {
-            // `W d = W v + W t`: `linear` less the gradient it was built on is `W v`, and the
-            // full Newton step left `W t` in `product`.
-            let base = if chord {
-                &ws.lagrangian_gradient
-            } else {
-                &ws.gradient
-            };
-            for ((p, l), g) in vec.product.iter_mut().zip(&vec.linear).zip(base) {
-                *p += l - g;
-            }
+        let curvature = if full && ws.newton_full {
+            // The full-space step's `d^T W d`, from its multipliers.
+            ws.step_curvature
         } else {
-            ws.hessian.mul_vec(&vec.d, &mut vec.product);
-        }
-        let quadratic = dot(&ws.gradient, &vec.d) + 0.5 * dot(&vec.d, &vec.product);
+            if ws.newton_full {
+                // `W d = W v + W t`: `linear` less the gradient it was built on is `W v`,
+                // and the full Newton step left `W t` in `product`.
+                let base = if chord {
+                    &ws.lagrangian_gradient
+                } else {
+                    &ws.gradient
+                };
+                for ((p, l), g) in vec.product.iter_mut().zip(&vec.linear).zip(base) {
+                    *p += l - g;
+                }
+            } else {
+                ws.hessian.mul_vec(&vec.d, &mut vec.product);
+            }
+            dot(&vec.d, &vec.product)
+        };
+        let quadratic = dot(&ws.gradient, &vec.d) + 0.5 * curvature;
         let feasibility_gain = norm_c - linearized;
         if feasibility_gain > 1e-14 * norm_c.max(1e-300) {
             penalty = penalty.max(1.1 * quadratic / (0.9 * feasibility_gain));
