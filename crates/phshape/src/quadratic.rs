@@ -46,6 +46,8 @@ struct Nonzeros {
     linear: Vec<(u32, f64)>,
     /// Indices where the gradient can be nonzero (rows of `M` or `g` with a nonzero), sorted.
     active: Vec<u32>,
+    /// Whether each row of `M` has a nonzero (for [`LocalQuadratic::set_linear`]).
+    quadratic_rows: Vec<bool>,
 }
 
 /// Gradient buffers of at most this length live on the stack.
@@ -81,6 +83,7 @@ impl LocalQuadratic {
                 off_diagonal: Vec::with_capacity(above),
                 linear: Vec::with_capacity(n),
                 active: Vec::with_capacity(n),
+                quadratic_rows: Vec::with_capacity(n),
             };
             if n == 0 {
                 return out;
@@ -98,7 +101,9 @@ impl LocalQuadratic {
                         out.off_diagonal.push((i as u32, j as u32, 2.0 * m));
                     }
                 }
-                if g != 0.0 || row.iter().any(|&m| m != 0.0) {
+                let quadratic = row.iter().any(|&m| m != 0.0);
+                out.quadratic_rows.push(quadratic);
+                if g != 0.0 || quadratic {
                     out.active.push(i as u32);
                 }
             }
@@ -216,7 +221,6 @@ impl LocalQuadratic {
     pub fn set_linear(&mut self, values: &[f64]) {
         assert_eq!(values.len(), self.len, "linear part of the window's length");
         self.linear.copy_from_slice(values);
-        let n = self.len;
         if let Some(nz) = self.sparse.get_mut() {
             nz.linear.clear();
             nz.active.clear();
@@ -224,8 +228,7 @@ impl LocalQuadratic {
                 if g != 0.0 {
                     nz.linear.push((i as u32, g));
                 }
-                let quadratic = self.matrix[i * n..(i + 1) * n].iter().any(|&m| m != 0.0);
-                if g != 0.0 || quadratic {
+                if g != 0.0 || nz.quadratic_rows[i] {
                     nz.active.push(i as u32);
                 }
             }
