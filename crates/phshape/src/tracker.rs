@@ -255,27 +255,38 @@ mod tests {
     /// The last step of an exact N = 3 tracked frame with markers reuses the previous
     /// iterate's Hessian and factorization (`SolverOptions::chord_steps`): the frame takes
     /// as many iterations as with Newton steps alone, meets the tolerances and ends at the
-    /// same knots. At N = 25, where Newton's constant grows along a solve, chord steps
-    /// cost no iteration either (a chord predicted from the last two Newton steps alone,
-    /// without their constants' agreement, made one frame in two take a fifth).
+    /// same knots. A fusion frame's chord, when its Newton constants agree, is predicted to
+    /// leave 1.4 times the tolerances and meets them (`CHORD_PREDICTION`); from the other
+    /// bend they differ by 3.5 times and no chord is tried. At N = 25, where Newton's
+    /// constant grows along a solve, chord steps cost no iteration either (a chord
+    /// predicted from the last two Newton steps alone, without their constants' agreement,
+    /// made one frame in two take a fifth).
     #[test]
     fn chord_steps_end_tracked_frames_where_newton_steps_do() {
+        // The chord steps of each frame (`None`: not checked), and whether some frame must
+        // take one.
         let cases = [
-            (3, Sensors::Vision, Some(1)),
-            (3, Sensors::P23, Some(1)),
-            (25, Sensors::Vision, None),
-            (25, Sensors::Fusion, None),
+            (3, Sensors::Vision, Some(1..=1), true),
+            (3, Sensors::P23, Some(1..=1), true),
+            (3, Sensors::Fusion, Some(0..=1), true),
+            (25, Sensors::Vision, None, false),
+            (25, Sensors::Fusion, None, false),
         ];
-        for (n, sensors, expected_chords) in cases {
+        for (n, sensors, expected_chords, some_chord) in cases {
             let mut chord = crate::benchmark::estimate_only();
             chord.solver.record_history = true;
             let mut newton = chord.clone();
             newton.solver.chord_steps = false;
+            let mut total = 0;
             track_side_by_side(n, sensors, [&chord, &newton], |trackers, iterations| {
                 let chords = |t: &Tracker| t.history().iter().filter(|h| h.chord).count();
-                if let Some(expected) = expected_chords {
+                total += chords(&trackers[0]);
+                if let Some(expected) = &expected_chords {
                     let history = trackers[0].history();
-                    assert_eq!(chords(&trackers[0]), expected, "{sensors:?}: {history:?}");
+                    assert!(
+                        expected.contains(&chords(&trackers[0])),
+                        "{sensors:?}: {history:?}"
+                    );
                     assert!(history.iter().all(|h| h.accepted), "{history:?}");
                 }
                 assert_eq!(chords(&trackers[1]), 0);
@@ -284,6 +295,10 @@ mod tests {
                     "N = {n} {sensors:?}: {iterations:?}"
                 );
             });
+            assert!(
+                !some_chord || total > 0,
+                "N = {n} {sensors:?}: no chord step"
+            );
         }
     }
 
