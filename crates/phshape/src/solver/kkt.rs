@@ -1210,6 +1210,25 @@ mod tests {
         reduced.symmetric_eigenvalues().min() > 0.0
     }
 
+    /// The systems of the inertia and curvature tests, with an orbit for the gauge row:
+    /// case 0 dense (3 blocks, the orbit put in directly), 1 a band with a lifted chain and
+    /// the orbit by Woodbury (12 blocks), 2 eliminated diagonal unknowns; the Hessian's
+    /// diagonal shifted by `shift` (more and more positive).
+    fn shifted_system(case: usize, seed: u64, shift: f64) -> (Hessian, RowWindows, Vec<f64>) {
+        let (mut w, a, orbit) = match case {
+            0 | 1 => {
+                let (w, a) = system(if case == 0 { 3 } else { 12 }, seed);
+                let (_, orbit) = with_dense_last_row(&a, seed + 100);
+                (w, a, orbit)
+            }
+            _ => system_with_positions(12, seed),
+        };
+        for i in (0..w.dim()).filter(|i| !w.diagonal.contains(i)) {
+            w.band.add_lower(i, i, shift);
+        }
+        (w, a, orbit)
+    }
+
     #[test]
     fn the_inertia_certifies_a_newton_step_that_minimizes_the_model() {
         // Dense systems (3 blocks, the orbit put in directly), bands with a lifted chain and
@@ -1219,18 +1238,8 @@ mod tests {
         for seed in 0..12u64 {
             for shift in [0.0, 1.0, 2.0, 4.0, 8.0, 30.0] {
                 for case in 0..3 {
-                    let (mut w, a, orbit) = match case {
-                        0 | 1 => {
-                            let (w, a) = system(if case == 0 { 3 } else { 12 }, seed);
-                            let (_, orbit) = with_dense_last_row(&a, seed + 100);
-                            (w, a, orbit)
-                        }
-                        _ => system_with_positions(12, seed),
-                    };
+                    let (w, a, orbit) = shifted_system(case, seed, shift);
                     let n = w.dim();
-                    for i in (0..n).filter(|i| !w.diagonal.contains(i)) {
-                        w.band.add_lower(i, i, shift);
-                    }
                     let mut dense_a = a.to_dense();
                     dense_a.row_mut(a.nrows() - 1).copy_from_slice(&orbit);
                     let dense_w = w.to_dense();
@@ -1289,27 +1298,16 @@ mod tests {
 
     #[test]
     fn the_multipliers_give_the_curvature_along_the_solution() {
-        // `t^T W t = rhs . t - y . rows` (`rows_work`) for the dense system, the band with a
-        // lifted chain and the Woodbury orbit, eliminated diagonal unknowns, and the local
-        // gauge row alone; indefinite Hessians too (shift 0).
+        // `t^T W t = rhs . t - y . rows` (`rows_work`) for the systems of `shifted_system`
+        // and the band with its local gauge row alone; indefinite Hessians too (shift 0).
         let mut checked = 0;
         for seed in 0..6u64 {
             for shift in [0.0, 30.0] {
-                for case in 0..4 {
-                    let (mut w, a, orbit) = match case {
-                        0 | 1 | 3 => {
-                            let (w, a) = system(if case == 0 { 3 } else { 12 }, seed);
-                            let (_, orbit) = with_dense_last_row(&a, seed + 100);
-                            (w, a, orbit)
-                        }
-                        _ => system_with_positions(12, seed),
-                    };
+                for (case, with_orbit) in [(0, true), (1, true), (2, true), (1, false)] {
+                    let (w, a, orbit) = shifted_system(case, seed, shift);
                     let n = w.dim();
-                    for i in (0..n).filter(|i| !w.diagonal.contains(i)) {
-                        w.band.add_lower(i, i, shift);
-                    }
                     let mut kkt = LiftedKkt::default();
-                    let orbit = (case != 3).then_some(orbit.as_slice());
+                    let orbit = with_orbit.then_some(orbit.as_slice());
                     if !kkt.factor(&w, &a, orbit) {
                         continue;
                     }
