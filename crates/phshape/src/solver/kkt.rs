@@ -1231,9 +1231,7 @@ mod tests {
 
     #[test]
     fn the_inertia_certifies_a_newton_step_that_minimizes_the_model() {
-        // Dense systems (3 blocks, the orbit put in directly), bands with a lifted chain and
-        // the orbit by Woodbury (12 blocks), and eliminated diagonal unknowns; Hessians made
-        // more and more positive by a shift of their diagonal.
+        // Every case of `shifted_system`, its Hessian made more and more positive.
         let (mut seen_true, mut seen_false, mut unknown) = (0, 0, 0);
         for seed in 0..12u64 {
             for shift in [0.0, 1.0, 2.0, 4.0, 8.0, 30.0] {

@@ -514,8 +514,9 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
 }
 
 /// The full-space Newton step, `[W A^T; A 0] [d; y] = -[g; c]` (the gauge rows' part zero),
-/// into `ws.vectors` as a tangential step `t = d` after a zero normal step (`linear = g`,
-/// `product = W d`), when it is the step the composite one would be: the KKT system's
+/// into `ws.vectors` as a tangential step `t = d` after a zero normal step, with its model
+/// curvature `d^T W d` in `ws.step_curvature`, when it is the step the composite one would
+/// be: the KKT system's
 /// inertia certifies that `W` is positive definite on the null space of the rows, and `d`
 /// fits the radius. The normal step `v` (the minimum-norm solution of `A v = -c`) is the
 /// range-space part of `d` and the Newton tangential step its null-space part, so the
