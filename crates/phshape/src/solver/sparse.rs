@@ -235,6 +235,72 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     (sums[0] + sums[2]) + (sums[1] + sums[3]) + tail
 }
 
+/// `x_j - sum_i column_i next_i`, the back substitution's update of an unknown from the
+/// ones after it (`next`, nearest first), with the far end summed first: in a substitution
+/// the nearest unknowns are the last computed, and a sum that takes them last lets the
+/// next unknown start before the last one is known (the chain from unknown to unknown is
+/// one product and one subtraction instead of the whole sum; a back substitution of order
+/// 809 and half-width 27, timed alone, went from 10.0 to 5.7 us).
+fn substitute(x_j: f64, column: &[f64], next: &[f64]) -> f64 {
+    let len = column.len().min(next.len());
+    if len == 0 {
+        return x_j;
+    }
+    let (a, b) = (&column[1..len], &next[1..len]);
+    let (a4, b4) = (a.rchunks_exact(4), b.rchunks_exact(4));
+    let (near_a, near_b) = (a4.remainder(), b4.remainder());
+    let mut sums = [0.0; 4];
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
+            sums[k] += x[k] * y[k];
+        }
+    }
+    let mut rest = (sums[0] + sums[2]) + (sums[1] + sums[3]);
+    for (x, y) in near_a.iter().zip(near_b).rev() {
+        rest += x * y;
+    }
+    (x_j - rest) - column[0] * next[0]
+}
+
+/// `x -= y_0 c_0 + y_1 c_1` row by row, `(x - y_0 c_0) - y_1 c_1` (the roundings of the two
+/// columns one after the other), where `c_0` and `c_1` may end at different rows: a forward
+/// substitution's update from two pivot columns at once.
+fn subtract_two_columns(x: &mut [f64], (y0, c0): (f64, &[f64]), (y1, c1): (f64, &[f64])) {
+    let common = c0.len().min(c1.len());
+    subtract_two_products(&mut x[..common], (y0, &c0[..common]), (y1, &c1[..common]));
+    for (r, c) in x[common..].iter_mut().zip(&c0[common..]) {
+        *r -= c * y0;
+    }
+    for (r, c) in x[common..].iter_mut().zip(&c1[common..]) {
+        *r -= c * y1;
+    }
+}
+
+/// `(a . b, sum |a_i b_i|)`, in four interleaved lanes each (one running sum is a chain of
+/// additions as long as the slices).
+fn dot_and_size(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (mut dot, mut size) = (0.0, 0.0);
+    for (x, y) in a4.remainder().iter().zip(b4.remainder()) {
+        dot += x * y;
+        size += (x * y).abs();
+    }
+    let (mut dots, mut sizes) = ([0.0; 4], [0.0; 4]);
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
+            let p = x[k] * y[k];
+            dots[k] += p;
+            sizes[k] += p.abs();
+        }
+    }
+    (
+        (dots[0] + dots[2]) + (dots[1] + dots[3]) + dot,
+        (sizes[0] + sizes[2]) + (sizes[1] + sizes[3]) + size,
+    )
+}
+
 /// `max_i |v_i|` (0 for an empty slice; NaN entries are passed over, as by `f64::max`), in
 /// four interleaved lanes: `f64::max`'s NaN rule keeps a single fold from vectorizing, and
 /// the symmetric factorization takes one per pivot column.
@@ -474,20 +540,30 @@ impl BandCholesky {
         let l = self.factor.as_ref().expect("factored");
         let (n, b) = (l.n, l.bandwidth);
         let stride = b + 1;
-        for j in 0..n {
-            let column = &l.data[j * stride..(j + 1) * stride];
-            let y = rhs[j] / column[0];
-            rhs[j] = y;
-            let below = &mut rhs[j + 1..(j + b + 1).min(n)];
-            for (r, v) in below.iter_mut().zip(&column[1..]) {
-                *r -= v * y;
-            }
+        // Forward, two columns at a time: the second unknown from the first in registers,
+        // then both columns' updates in one pass.
+        let column = |j: usize| &l.data[j * stride..j * stride + 1 + b.min(n - 1 - j)];
+        let mut j = 0;
+        while j + 1 < n {
+            let (c0, c1) = (column(j), column(j + 1));
+            let y0 = rhs[j] / c0[0];
+            let y1 = match c0.get(1) {
+                Some(l) => (rhs[j + 1] - l * y0) / c1[0],
+                None => rhs[j + 1] / c1[0],
+            };
+            rhs[j] = y0;
+            rhs[j + 1] = y1;
+            let (c0, c1) = (c0.get(2..).unwrap_or_default(), &c1[1..]);
+            subtract_two_columns(&mut rhs[j + 2..], (y0, c0), (y1, c1));
+            j += 2;
+        }
+        if j < n {
+            rhs[j] /= column(j)[0];
         }
         for j in (0..n).rev() {
-            let column = &l.data[j * stride..(j + 1) * stride];
-            let below = &rhs[j + 1..(j + b + 1).min(n)];
-            let s = rhs[j] - dot(below, &column[1..]);
-            rhs[j] = s / column[0];
+            let c = column(j);
+            let end = (j + b + 1).min(n);
+            rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..end]) / c[0];
         }
     }
 }
@@ -526,6 +602,10 @@ pub struct BandLu {
     /// matrix's own), and the permuted vector of its solves.
     order: Vec<usize>,
     permuted: Vec<f64>,
+    /// The first and last column of each row that may be nonzero when the symmetric
+    /// factorization of a band started (the rows the residual check reads; empty: the
+    /// whole band).
+    spans: Vec<(usize, usize)>,
 }
 
 /// Whether the first entry of a column (its pivot, the rest below it) passes
@@ -598,6 +678,7 @@ impl BandLu {
         self.rhs.reserve(n.saturating_sub(self.rhs.len()));
         self.order.reserve(n.saturating_sub(self.order.len()));
         self.permuted.reserve(n.saturating_sub(self.permuted.len()));
+        self.spans.reserve(n.saturating_sub(self.spans.len()));
     }
 
     fn at(&self, i: usize, j: usize) -> usize {
@@ -772,7 +853,20 @@ impl BandLu {
                 column[extent + 1..].fill(0.0);
                 self.extent[j] = j + extent;
             }
+            // Row `i`'s last nonzero column is its extent, its first one the first column
+            // whose extent reaches it (the matrix is symmetric).
+            self.spans.clear();
+            self.spans.extend((0..n).map(|i| (i, self.extent[i])));
+            let mut reached = 0;
+            for k in 0..n {
+                let end = self.extent[k];
+                for i in (reached + 1).max(k + 1)..=end {
+                    self.spans[i].0 = k;
+                }
+                reached = reached.max(end);
+            }
         } else {
+            self.spans.clear();
             for (j, &oj) in order.iter().enumerate() {
                 let row = &self.data[self.at(oj, 0)..=self.at(oj, n - 1)];
                 self.ldl[j * stride + n - j..(j + 1) * stride].fill(0.0);
@@ -918,21 +1012,28 @@ impl BandLu {
     fn solve_ldl(&self, x: &mut [f64]) {
         let n = self.n;
         let stride = self.kl + 1;
-        for j in 0..n {
-            let len = self.extent[j] - j;
-            let column = &self.ldl[j * stride + 1..=j * stride + len];
-            let y = x[j];
-            for (r, l) in x[j + 1..=j + len].iter_mut().zip(column) {
-                *r -= l * y;
-            }
+        // Column `j` of `L` below the diagonal.
+        let column = |j: usize| &self.ldl[j * stride + 1..=j * stride + self.extent[j] - j];
+        // Forward, two columns at a time (as in `BandCholesky::solve_in_place`).
+        let mut j = 0;
+        while j + 1 < n {
+            let (c0, c1) = (column(j), column(j + 1));
+            let y0 = x[j];
+            let y1 = match c0.first() {
+                Some(l) => x[j + 1] - l * y0,
+                None => x[j + 1],
+            };
+            x[j + 1] = y1;
+            let c0 = c0.get(1..).unwrap_or_default();
+            subtract_two_columns(&mut x[j + 2..], (y0, c0), (y1, c1));
+            j += 2;
         }
         for (v, d) in x.iter_mut().zip(self.ldl.iter().step_by(stride)) {
             *v /= d;
         }
         for j in (0..n).rev() {
-            let len = self.extent[j] - j;
-            let column = &self.ldl[j * stride + 1..=j * stride + len];
-            x[j] -= dot(column, &x[j + 1..=j + len]);
+            let c = column(j);
+            x[j] = substitute(x[j], c, &x[j + 1..=j + c.len()]);
         }
     }
 
@@ -942,13 +1043,12 @@ impl BandLu {
         let n = self.n;
         let (mut worst, mut scale) = (0.0f64, 0.0f64);
         for (i, bi) in b.iter().enumerate().take(n) {
-            let (first, last) = (i.saturating_sub(self.kl), (i + self.ku).min(n - 1));
+            let (first, last) = match self.spans.get(i) {
+                Some(&span) => span,
+                None => (i.saturating_sub(self.kl), (i + self.ku).min(n - 1)),
+            };
             let row = &self.data[self.at(i, first)..=self.at(i, last)];
-            let (mut ax, mut size) = (0.0, 0.0);
-            for (a, v) in row.iter().zip(&x[first..=last]) {
-                ax += a * v;
-                size += (a * v).abs();
-            }
+            let (ax, size) = dot_and_size(row, &x[first..=last]);
             worst = worst.max((bi - ax).abs());
             scale = scale.max(size + bi.abs());
         }
@@ -1220,6 +1320,14 @@ mod tests {
                 );
             }
             assert!(lu.symmetric && lu.checked, "n={n}: fell back");
+            // The residual check reads every nonzero entry of each row.
+            for i in 0..n {
+                let (first, last) = lu.spans[i];
+                assert!(
+                    (0..n).all(|k| dense[(i, k)] == 0.0 || (first..=last).contains(&k)),
+                    "n={n} row {i}: {first}..={last}"
+                );
+            }
         }
     }
 
