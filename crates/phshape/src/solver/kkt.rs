@@ -403,6 +403,10 @@ pub(super) struct LiftedKkt {
     /// `(p, row, A_row,p)` for every entry of a row on an eliminated unknown `p` (full-system
     /// row index), sorted by `p`.
     couplings: Vec<(usize, usize, f64)>,
+    /// The couplings in the order they are found (by row), and where each unknown's group
+    /// goes: the counting sort into `couplings`.
+    found_couplings: Vec<(usize, usize, f64)>,
+    coupling_starts: Vec<usize>,
     /// Per eliminated unknown, the first and last position of the rows touching it.
     touch: Vec<(usize, usize)>,
     any_eliminated: bool,
@@ -522,6 +526,10 @@ impl LiftedKkt {
         // Room for every structural coupling, so that factorizations never allocate.
         self.couplings.clear();
         self.couplings.reserve(couplings);
+        self.found_couplings.clear();
+        self.found_couplings.reserve(couplings);
+        self.coupling_starts.clear();
+        self.coupling_starts.resize(n + 1, 0);
         for &(lo, hi) in self.touch.iter().filter(|t| t.0 != ELIMINATED) {
             bandwidth = bandwidth.max(hi - lo);
         }
@@ -808,7 +816,7 @@ impl LiftedKkt {
             self.ok = false;
             return false;
         }
-        self.couplings.clear();
+        self.found_couplings.clear();
         let mut put_rows = |first: usize, rows: &RowWindows| {
             for k in 0..rows.nrows() {
                 let (start, v) = rows.window(k);
@@ -817,7 +825,7 @@ impl LiftedKkt {
                         continue;
                     }
                     if self.eliminated[start + d] {
-                        self.couplings.push((start + d, first + k, value));
+                        self.found_couplings.push((start + d, first + k, value));
                     } else {
                         // (A row comes after the unknowns: the second entry is the upper.)
                         if !upper {
@@ -849,8 +857,7 @@ impl LiftedKkt {
             }
         }
         // Rows coupled through an eliminated unknown p: -A_ip A_jp / d_p.
-        self.couplings
-            .sort_unstable_by_key(|&(col, row, _)| (col, row));
+        self.group_couplings();
         for group in self.couplings.chunk_by(|x, y| x.0 == y.0) {
             let d = self.pivots[group[0].0];
             for &(_, i, vi) in group {
@@ -879,6 +886,27 @@ impl LiftedKkt {
         }
         self.ok = size > 0 && self.lu.factor_symmetric(&self.symmetric_order);
         self.ok
+    }
+
+    /// `couplings` = `found_couplings` grouped by unknown, each group in the order found
+    /// (by row): a counting sort, stable (as sorting by unknown and row, without the
+    /// comparisons: an unstable sort took 1.7 % of a tracked N = 100 vision frame).
+    fn group_couplings(&mut self) {
+        let starts = &mut self.coupling_starts;
+        starts.fill(0);
+        for &(col, _, _) in &self.found_couplings {
+            starts[col + 1] += 1;
+        }
+        for k in 1..starts.len() {
+            starts[k] += starts[k - 1];
+        }
+        self.couplings.clear();
+        self.couplings
+            .resize(self.found_couplings.len(), (0, 0, 0.0));
+        for &entry in &self.found_couplings {
+            self.couplings[starts[entry.0]] = entry;
+            starts[entry.0] += 1;
+        }
     }
 
     /// The primal part `t` of the solution for the right-hand side `[rhs; 0; 0]`; `false`
