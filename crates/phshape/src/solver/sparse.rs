@@ -849,8 +849,12 @@ impl BandLu {
                 let row = &self.data[self.at(j, j)..=self.at(j, last)];
                 let extent = row.iter().rposition(|&v| v != 0.0).unwrap_or(0);
                 let column = &mut self.ldl[j * stride..(j + 1) * stride];
-                column[..=extent].copy_from_slice(&row[..=extent]);
-                column[extent + 1..].fill(0.0);
+                // The whole row: past its extent it holds zeros (one copy instead of a copy
+                // and a fill: the fill's call on a few entries cost as much as the copy).
+                column[..row.len()].copy_from_slice(row);
+                if row.len() < stride {
+                    column[row.len()..].fill(0.0);
+                }
                 self.extent[j] = j + extent;
             }
             // Row `i`'s last nonzero column is its extent, its first one the first column
