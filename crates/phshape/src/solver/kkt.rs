@@ -53,13 +53,12 @@ fn overlap_dot(su: usize, u: &[f64], sv: usize, v: &[f64]) -> f64 {
     }
 }
 
-/// One entry `(row, col)` of the band of `J J^T` (sorted order) whose two rows overlap: the
-/// dot product of `len` values of each, from `first` and `second` in the rows' value
-/// storage ([`RowWindows::values`]).
+/// One entry of the band of `J J^T` (sorted order) whose two rows overlap: the dot product
+/// of `len` values of each, from `first` and `second` in the rows' value storage
+/// ([`RowWindows::values`]), stored at `target` of the band's storage.
 #[derive(Clone, Copy, Debug)]
 struct GramEntry {
-    row: usize,
-    col: usize,
+    target: usize,
     first: usize,
     second: usize,
     len: usize,
@@ -138,6 +137,8 @@ impl NormalEquations {
                 self.gram.reserve(r * (bandwidth + 1 + BAND_MARGIN));
             }
         }
+        // (The reshaped band is zero: the factorizations write only the entries below.)
+        let normal = self.normal.as_ref().expect("shaped");
         self.gram.clear();
         for p in 0..r {
             let (sp, wp) = a.window(self.order[p]);
@@ -146,8 +147,7 @@ impl NormalEquations {
                 let (lo, hi) = (sp.max(sq), (sp + wp.len()).min(sq + wq.len()));
                 if lo < hi {
                     self.gram.push(GramEntry {
-                        row: q,
-                        col: p,
+                        target: normal.storage_index(q, p),
                         first: a.value_offset(self.order[p]) + lo - sp,
                         second: a.value_offset(self.order[q]) + lo - sq,
                         len: hi - lo,
@@ -183,17 +183,16 @@ impl NormalEquations {
         self.reorder(a, border);
         self.columns.resize(a.ncols(), 0.0);
         let normal = self.normal.as_mut().expect("ordered");
-        normal.clear();
         let r = a.nrows() - border;
         let values = a.values();
+        // Every entry the rows' overlaps can make nonzero is written (the others stay zero
+        // from the reshape): no clearing.
+        let stored = normal.values_mut();
         for e in &self.gram {
-            let v = dot(
+            stored[e.target] = dot(
                 &values[e.first..e.first + e.len],
                 &values[e.second..e.second + e.len],
             );
-            if v != 0.0 {
-                normal.add_lower(e.row, e.col, v);
-            }
         }
         let border_norm = if border == 1 {
             let (_, g) = a.window(r);

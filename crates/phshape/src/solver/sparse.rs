@@ -377,6 +377,16 @@ impl SymmetricBand {
         j * (self.bandwidth + 1) + (i - j)
     }
 
+    /// Where entry `(i, j)`, `i >= j` within the band, is stored in [`Self::values_mut`].
+    pub(crate) fn storage_index(&self, i: usize, j: usize) -> usize {
+        self.index(i, j)
+    }
+
+    /// The stored entries (see [`Self::storage_index`]).
+    pub(crate) fn values_mut(&mut self) -> &mut [f64] {
+        &mut self.data
+    }
+
     /// Sets every entry to zero.
     pub fn clear(&mut self) {
         self.data.fill(0.0);
