@@ -860,7 +860,7 @@ impl BandLu {
                 let extent = row.iter().rposition(|&v| v != 0.0).unwrap_or(0);
                 let column = &mut self.ldl[j * stride..(j + 1) * stride];
                 // The whole row: past its extent it holds zeros (one copy instead of a copy
-                // and a fill: the fill's call on a few entries cost as much as the copy).
+                // and a `memset` call on a few entries per column).
                 column[..row.len()].copy_from_slice(row);
                 if row.len() < stride {
                     column[row.len()..].fill(0.0);
