@@ -32,11 +32,15 @@
 use super::hessian::Hessian;
 use super::sparse::{dot, BandCholesky, BandLu, RowWindows, SymmetricBand};
 
-/// Relative regularization of `A A^T` (rank-deficient constraint Jacobians).
+/// Relative regularization of `A A^T` (rank-deficient constraint Jacobians), when its
+/// factorization without one meets a pivot below [`UNSHIFTED_PIVOT_FLOOR`] of its diagonal
+/// entry.
 const PROJECTION_REGULARIZATION: f64 = 1e-13;
-/// A normal-equations solve whose residual after one refinement step is below this share
-/// of its right-hand side skips the second (the first removes the regularization's bias,
-/// about `PROJECTION_REGULARIZATION` times the conditioning; what is left is roundoff).
+const UNSHIFTED_PIVOT_FLOOR: f64 = 1e-10;
+/// A normal-equations solve whose residual is below this share of its right-hand side is
+/// not refined further: without the regularization, mostly after the first solve; with it,
+/// after one refinement step (which removes the regularization's bias, about
+/// `PROJECTION_REGULARIZATION` times the conditioning; what is left is roundoff).
 const REFINED_RESIDUAL: f64 = 1e-14;
 /// Extra bandwidth reserved when a system is first ordered: the gauge row moves with the
 /// largest coefficient pair and widens the band by a row or two, which then needs no new
@@ -94,6 +98,8 @@ pub(super) struct NormalEquations {
     coupling_solved: Vec<f64>,
     solution: Vec<f64>,
     schur: f64,
+    /// The regularization of the last factorization (zero when the rows needed none).
+    shift: f64,
 }
 
 impl NormalEquations {
@@ -174,7 +180,8 @@ impl NormalEquations {
         }
     }
 
-    /// Factors `A A^T + eps I` for the rows `a`, the last `border` (0 or 1) of them dense.
+    /// Factors `A A^T` for the rows `a`, the last `border` (0 or 1) of them dense; plus
+    /// `eps I` if its rows are nearly dependent.
     pub fn factor(&mut self, a: &RowWindows, border: usize) {
         self.ok = false;
         if a.nrows() == 0 {
@@ -201,10 +208,24 @@ impl NormalEquations {
             0.0
         };
         let diagonal = if r > 0 { normal.max_diagonal() } else { 0.0 };
-        let shift = PROJECTION_REGULARIZATION * diagonal.max(border_norm).max(1e-300);
-        self.ok = r == 0 || self.cholesky.factor(normal, shift);
+        // Unregularized if the rows are clearly independent (no bias to refine away),
+        // regularized otherwise.
+        if !self.factor_shifted(a, border, 0.0, UNSHIFTED_PIVOT_FLOOR) {
+            let shift = PROJECTION_REGULARIZATION * diagonal.max(border_norm).max(1e-300);
+            self.factor_shifted(a, border, shift, 0.0);
+        }
+    }
+
+    /// Factors the assembled `A A^T + shift I`, the border by its Schur complement; `false`
+    /// (and not `ok`) at a pivot, or a Schur complement, below `floor` of its diagonal entry.
+    fn factor_shifted(&mut self, a: &RowWindows, border: usize, shift: f64, floor: f64) -> bool {
+        let r = a.nrows() - border;
+        let normal = self.normal.as_ref().expect("ordered");
+        self.shift = shift;
+        self.ok = r == 0 || self.cholesky.factor_with_pivot_floor(normal, shift, floor);
         if self.ok && border == 1 {
             let (sg, g) = a.window(r);
+            let border_norm = dot(g, g);
             for i in 0..r {
                 let (si, wi) = a.window(i);
                 self.coupling[i] = overlap_dot(si, wi, sg, g);
@@ -216,8 +237,11 @@ impl NormalEquations {
             self.band_solve(&coupling, &mut solved);
             (self.coupling, self.coupling_solved) = (coupling, solved);
             self.schur = border_norm + shift - dot(&self.coupling, &self.coupling_solved);
-            self.ok = self.schur > 0.0 && self.schur.is_finite();
+            self.ok = self.schur > floor * (border_norm + shift)
+                && self.schur > 0.0
+                && self.schur.is_finite();
         }
+        self.ok
     }
 
     /// Whether the last factorization succeeded.
@@ -280,7 +304,8 @@ impl NormalEquations {
             for (res, r) in residual.iter_mut().zip(rhs) {
                 *res = r - *res;
             }
-            if step > 0 && residual.iter().all(|v| v.abs() <= REFINED_RESIDUAL * size) {
+            let refined = step > 0 || self.shift == 0.0;
+            if refined && residual.iter().all(|v| v.abs() <= REFINED_RESIDUAL * size) {
                 break;
             }
             self.solve_once(&residual, out, true);
@@ -1394,5 +1419,40 @@ mod tests {
         let mut check = vec![0.0; r];
         a.mul_vec(&stationarity, &mut check);
         assert!(check.iter().all(|x| x.abs() < 1e-10));
+    }
+
+    /// Independent rows are factored without the regularization; a row repeated makes the
+    /// factorization fall back to it, and the projection still lands in the null space.
+    #[test]
+    fn dependent_rows_take_the_regularized_normal_equations() {
+        let (_, a) = system(8, 5);
+        let mut normal = NormalEquations::default();
+        normal.factor(&a, 0);
+        assert!(normal.is_ok() && normal.shift == 0.0);
+        let (n, r) = (a.ncols(), a.nrows());
+        // The last row twice.
+        let mut repeated = RowWindows::new(
+            n,
+            (0..=r).map(|k| {
+                let (start, values) = a.window(k.min(r - 1));
+                (start, values.len())
+            }),
+        );
+        for k in 0..=r {
+            let values = a.window(k.min(r - 1)).1.to_vec();
+            repeated.window_mut(k).1.copy_from_slice(&values);
+        }
+        normal.factor(&repeated, 0);
+        assert!(
+            normal.is_ok() && normal.shift > 0.0,
+            "shift {}",
+            normal.shift
+        );
+        let v: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).cos()).collect();
+        let (mut p, mut rows) = (vec![0.0; n], vec![0.0; r + 1]);
+        normal.project(&repeated, &v, &mut p, &mut rows);
+        let mut ap = vec![0.0; r + 1];
+        repeated.mul_vec(&p, &mut ap);
+        assert!(ap.iter().all(|x| x.abs() < 1e-9), "{ap:?}");
     }
 }

@@ -481,6 +481,17 @@ impl BandCholesky {
     /// Factors `matrix + shift I`; `false` if it is not positive definite. Reuses the buffer
     /// when the shape is unchanged.
     pub fn factor(&mut self, matrix: &SymmetricBand, shift: f64) -> bool {
+        self.factor_with_pivot_floor(matrix, shift, 0.0)
+    }
+
+    /// [`Self::factor`], refused also at a pivot below `floor` times its entry of
+    /// `matrix + shift I` (a row nearly a combination of the earlier ones).
+    pub fn factor_with_pivot_floor(
+        &mut self,
+        matrix: &SymmetricBand,
+        shift: f64,
+        floor: f64,
+    ) -> bool {
         let l = match &mut self.factor {
             Some(l) => {
                 if (l.n, l.bandwidth) != (matrix.n, matrix.bandwidth) {
@@ -498,7 +509,7 @@ impl BandCholesky {
         // columns it reaches (each update a contiguous run of a column).
         for j in 0..n {
             let d = l.data[j * stride] + shift;
-            if !(d > 0.0 && d.is_finite()) {
+            if !(d > floor * (matrix.data[j * stride] + shift) && d > 0.0 && d.is_finite()) {
                 self.ok = false;
                 return false;
             }
