@@ -852,6 +852,8 @@ pub fn solve<P: Problem>(
     let mut try_full = options.full_space_steps;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
     let mut settled_converged = false;
+    // The radius before the last step's update.
+    let mut radius_before_step = radius;
     for iteration in restoration_steps..=options.max_iterations {
         ws.last_radius = radius;
         report.iterations = iteration;
@@ -870,6 +872,11 @@ pub fn solve<P: Problem>(
         if violation <= options.constraint_tolerance
             && optimality <= options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
         {
+            // The step that got here says nothing of the next frame's radius: its ratio, at
+            // the last digits of the merit, may have been noise (a noisy N = 3 IMU frame's
+            // last step of 1.9e-9 came out at 0.128 and cut the radius to 4.8e-10; the next
+            // frame started at the warm floor and spent six steps growing it back).
+            ws.last_radius = radius.max(radius_before_step);
             report.termination = Termination::Converged;
             return report;
         }
@@ -1135,6 +1142,7 @@ pub fn solve<P: Problem>(
         } else {
             GROWTH_RATIO
         };
+        radius_before_step = radius;
         if ratio > grow_at && step_norm >= 0.8 * radius {
             radius *= 2.0;
         } else if ratio < 0.25 {
