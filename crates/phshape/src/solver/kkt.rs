@@ -36,6 +36,8 @@ use super::sparse::{dot, BandCholesky, BandLu, RowWindows, SymmetricBand};
 /// factorization without one meets a pivot below [`UNSHIFTED_PIVOT_FLOOR`] of its diagonal
 /// entry.
 const PROJECTION_REGULARIZATION: f64 = 1e-13;
+/// The smallest pivot of `A A^T`, relative to its diagonal entry, factored without the
+/// regularization (smaller: the row is nearly a combination of the earlier ones).
 const UNSHIFTED_PIVOT_FLOOR: f64 = 1e-10;
 /// A normal-equations solve whose residual is below this share of its right-hand side is
 /// not refined further: without the regularization, mostly after the first solve; with it,
@@ -210,22 +212,22 @@ impl NormalEquations {
         let diagonal = if r > 0 { normal.max_diagonal() } else { 0.0 };
         // Unregularized if the rows are clearly independent (no bias to refine away),
         // regularized otherwise.
-        if !self.factor_shifted(a, border, 0.0, UNSHIFTED_PIVOT_FLOOR) {
+        if !self.factor_shifted(a, border_norm, 0.0, UNSHIFTED_PIVOT_FLOOR) {
             let shift = PROJECTION_REGULARIZATION * diagonal.max(border_norm).max(1e-300);
-            self.factor_shifted(a, border, shift, 0.0);
+            self.factor_shifted(a, border_norm, shift, 0.0);
         }
     }
 
-    /// Factors the assembled `A A^T + shift I`, the border by its Schur complement; `false`
-    /// (and not `ok`) at a pivot, or a Schur complement, below `floor` of its diagonal entry.
-    fn factor_shifted(&mut self, a: &RowWindows, border: usize, shift: f64, floor: f64) -> bool {
-        let r = a.nrows() - border;
+    /// Factors the assembled `A A^T + shift I`, the border row (squared norm `border_norm`)
+    /// by its Schur complement; `false` (and not `ok`) at a pivot, or a Schur complement,
+    /// below `floor` of its diagonal entry.
+    fn factor_shifted(&mut self, a: &RowWindows, border_norm: f64, shift: f64, floor: f64) -> bool {
+        let r = a.nrows() - self.border;
         let normal = self.normal.as_ref().expect("ordered");
         self.shift = shift;
         self.ok = r == 0 || self.cholesky.factor_with_pivot_floor(normal, shift, floor);
-        if self.ok && border == 1 {
+        if self.ok && self.border == 1 {
             let (sg, g) = a.window(r);
-            let border_norm = dot(g, g);
             for i in 0..r {
                 let (si, wi) = a.window(i);
                 self.coupling[i] = overlap_dot(si, wi, sg, g);
