@@ -392,7 +392,9 @@ mod tests {
     /// Two passes over the benchmark's noisy N = 3 frames: every frame converges. (One
     /// vision frame of the second pass converged with the trust region at the floor of
     /// floating point, and every frame after it stalled at once when a warm start took
-    /// that radius over.)
+    /// that radius over.) No IMU frame takes more than six iterations (they take 3-5): one
+    /// that started from a radius its predecessor's last step had cut, for a ratio at the
+    /// noise of the merit's last digits, took ten (frame 39 of the second pass, stop 21).
     #[test]
     fn noisy_tracking_converges_on_every_frame_of_repeated_passes() {
         let noise = crate::study::noise::SensorNoise::gaussian(1.0, 2.5);
@@ -405,6 +407,10 @@ mod tests {
                 assert_eq!(
                     report.termination,
                     Termination::Converged,
+                    "{sensors:?} frame {i}: {report:?}"
+                );
+                assert!(
+                    sensors != Sensors::Imu || report.iterations <= 6,
                     "{sensors:?} frame {i}: {report:?}"
                 );
             }
