@@ -6,8 +6,9 @@
 //! coefficients are the scaled ones times `sqrt(unit_mm)`.
 
 use crate::constraints::{
-    bending_energy, curve_energy_terms, direction_coefficients, displacement_between_knots,
-    elastic_energy_nodes, knot_direction, segment_length, ElasticNode,
+    bending_energy, curve_energy_terms, direction_coefficients, displacement_and_gradients,
+    displacement_between_knots, elastic_energy_nodes, knot_direction, segment_length,
+    with_closed_forms, ElasticNode,
 };
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
@@ -125,7 +126,7 @@ impl Templates {
                 form.add_scaled(1.0, part);
             }
         }
-        forms
+        with_closed_forms(layout, to - from, forms)
     }
 }
 
@@ -305,9 +306,10 @@ struct Markers {
 /// The link values `g_l(x)` and gradients per link and coordinate, and the window of `x`
 /// they were evaluated on (`window`: the links' columns). A solve asks for them at a trial
 /// point (its objective), then, once the step is accepted, at the same point for the
-/// gradient and the Hessian (the chain's rows are the link gradients): each form is
-/// evaluated once per point, its value from its gradient (`q = w . (grad q + g) / 2 + c`).
-/// The targets are not part of it (a tracked frame's new targets keep the values).
+/// gradient and the Hessian (the chain's rows are the link gradients; the lifted problem's
+/// link constraints and their Jacobian): each link is evaluated once per point, its three
+/// coordinates together in closed form ([`displacement_and_gradients`]). The targets are
+/// not part of it (a tracked frame's new targets keep the values).
 #[derive(Clone, Debug, Default)]
 struct LinkValues {
     values: Vec<f64>,
@@ -398,16 +400,40 @@ impl Markers {
         let seen = &x[window.clone()];
         if at.is_empty() || at.as_slice() != seen {
             for (l, (_, forms)) in self.links.iter().enumerate() {
-                for (axis, form) in forms[..a].iter().enumerate() {
-                    let row = a * l + axis;
-                    let gradient = &mut gradients[starts[row]..starts[row] + form.len()];
-                    values[row] = form.value_and_window_gradient(x, gradient);
-                }
+                let (start, len) = (forms[0].offset(), forms[0].len());
+                let rows = &mut gradients[starts[a * l]..starts[a * l] + a * len];
+                displacement_and_gradients(
+                    self.layout.mode,
+                    self.segments(l),
+                    &x[start..start + len],
+                    &mut values[a * l..a * (l + 1)],
+                    rows,
+                );
             }
             at.clear();
             at.extend_from_slice(seen);
         }
         cache
+    }
+
+    /// How many segments link `l` spans.
+    fn segments(&self, l: usize) -> usize {
+        self.links[l].1[0].len() / self.layout.mode.block_size() - 2
+    }
+
+    /// `sum_l sum_a scales[axes l + a] hess g_la` into `sink`: the links' curvature, with a
+    /// weight per link and coordinate.
+    fn add_link_curvature(&self, scales: &[f64], sink: &mut impl SymmetricSink) {
+        // (Through the forms' nonzeros: the three coordinates' Hessians together have as
+        // many entries as one at a time, and a closed form of the sum was slower.)
+        let a = self.axes;
+        for (l, (_, forms)) in self.links.iter().enumerate() {
+            for (form, &scale) in forms[..a].iter().zip(&scales[a * l..a * (l + 1)]) {
+                if scale != 0.0 {
+                    form.add_hessian(scale, sink);
+                }
+            }
+        }
     }
 
     /// The positions of `frame`'s markers (the same seen knots) as the targets.
@@ -487,11 +513,7 @@ impl Markers {
         if curvature {
             let mut s = self.scratch.borrow_mut();
             self.suffix_sums(x, &mut s);
-            for (l, (_, forms)) in self.links.iter().enumerate() {
-                for axis in 0..self.axes {
-                    forms[axis].add_hessian(s[self.axes * l + axis], &mut hessian.band);
-                }
-            }
+            self.add_link_curvature(&s, &mut hessian.band);
         }
         let chain = &mut hessian.chain;
         chain.weights_mut().fill(self.weight);

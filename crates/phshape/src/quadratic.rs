@@ -5,7 +5,12 @@
 //! `grad q = 2 M w + g` and `hess q = 2 M` exactly. A constraint of the PH model touches
 //! three consecutive coefficient pairs (or the run of segments between two seen knots), so
 //! windows are short and the assembled Jacobians and Hessians are banded.
+//!
+//! The model's segment forms (lengths, displacements, the terms of eq. 13) also carry their
+//! closed form ([`ClosedForm`]), by which their values and gradients are evaluated; the
+//! matrix still gives their Hessians.
 
+use crate::constraints::ClosedForm;
 use crate::solver::SymmetricSink;
 use std::sync::OnceLock;
 
@@ -23,6 +28,9 @@ pub struct LocalQuadratic {
     linear: Vec<f64>,
     constant: f64,
     sparse: OnceLock<Nonzeros>,
+    /// The form's quadratic part in closed form, for its value and gradient; dropped by
+    /// every builder method but [`Self::add_constant`].
+    closed: Option<ClosedForm>,
 }
 
 impl PartialEq for LocalQuadratic {
@@ -63,7 +71,57 @@ impl LocalQuadratic {
             linear: vec![0.0; len],
             constant: 0.0,
             sparse: OnceLock::new(),
+            closed: None,
         }
+    }
+
+    /// This form, evaluated from now on by `closed` (which must be its quadratic part: a
+    /// debug build checks it at a point).
+    ///
+    /// # Panics
+    /// If `closed` is on a window of another length, or (debug builds) disagrees with the
+    /// form.
+    pub(crate) fn with_closed_form(mut self, closed: ClosedForm) -> Self {
+        assert_eq!(
+            closed.window_len(),
+            self.len,
+            "closed form of another window"
+        );
+        debug_assert!(self.linear.iter().all(|&g| g == 0.0));
+        self.closed = None;
+        if cfg!(debug_assertions) {
+            let x: Vec<f64> = (0..self.offset + self.len)
+                .map(|i| ((i * 7919) % 13) as f64 / 13.0 - 0.4)
+                .collect();
+            let (mut general, mut closed_gradient) = (vec![0.0; self.len], vec![0.0; self.len]);
+            self.add_window_gradient(self.window(&x), 1.0, &mut general);
+            let value = self.value(&x) - self.constant;
+            let closed_value = closed.evaluate(self.window(&x), Some((1.0, &mut closed_gradient)));
+            let scale = 1e-12 * (1.0 + value.abs());
+            assert!(
+                (closed_value - value).abs() <= scale,
+                "{closed_value} vs {value}"
+            );
+            for (c, g) in closed_gradient.iter().zip(&general) {
+                assert!((c - g).abs() <= 1e-12 * (1.0 + g.abs()), "{c} vs {g}");
+            }
+        }
+        self.closed = Some(closed);
+        self
+    }
+
+    /// This form without its closed form (evaluated through its nonzeros), for tests.
+    #[cfg(test)]
+    pub(crate) fn without_closed_form(&self) -> Self {
+        let mut form = self.clone();
+        form.closed = None;
+        form
+    }
+
+    /// Drops the closed form (a builder changed the form).
+    fn changed(&mut self) {
+        self.sparse.take();
+        self.closed = None;
     }
 
     fn nonzeros(&self) -> &Nonzeros {
@@ -119,6 +177,10 @@ impl LocalQuadratic {
 
     /// `out += scale (2 M w + g)` on the window (`out` of the window's length).
     fn add_window_gradient(&self, w: &[f64], scale: f64, out: &mut [f64]) {
+        if let Some(closed) = &self.closed {
+            closed.evaluate(w, Some((scale, out)));
+            return;
+        }
         let nz = self.nonzeros();
         for &(i, m) in &nz.diagonal {
             out[i as usize] += 2.0 * scale * m * w[i as usize];
@@ -131,21 +193,6 @@ impl LocalQuadratic {
         for &(i, g) in &nz.linear {
             out[i as usize] += scale * g;
         }
-    }
-
-    /// The value at `x`, with the gradient on the window (`2 M w + g`, window-local
-    /// indices) into `out` (window length): `q = w . (grad q + g) / 2 + c`, for the work of
-    /// the gradient alone.
-    pub(crate) fn value_and_window_gradient(&self, x: &[f64], out: &mut [f64]) -> f64 {
-        let w = self.window(x);
-        self.window_gradient(w, out);
-        let linear: f64 = self
-            .nonzeros()
-            .linear
-            .iter()
-            .map(|&(i, g)| g * w[i as usize])
-            .sum();
-        self.constant + 0.5 * (crate::solver::dot(w, out) + linear)
     }
 
     /// The gradient on the window at `x` (`2 M w + g`, window-local indices) into `out`
@@ -193,7 +240,7 @@ impl LocalQuadratic {
     pub fn add_symmetric_product(&mut self, scale: f64, p: &[f64], q: &[f64]) {
         debug_assert_eq!(p.len(), self.len);
         debug_assert_eq!(q.len(), self.len);
-        self.sparse.take();
+        self.changed();
         let n = self.len;
         for i in 0..n {
             if p[i] == 0.0 && q[i] == 0.0 {
@@ -207,7 +254,7 @@ impl LocalQuadratic {
 
     /// Adds `scale * p^T w` to the linear part.
     pub fn add_linear(&mut self, scale: f64, p: &[f64]) {
-        self.sparse.take();
+        self.changed();
         for (g, v) in self.linear.iter_mut().zip(p) {
             *g += scale * v;
         }
@@ -220,6 +267,7 @@ impl LocalQuadratic {
     /// If `values` is not of the window's length.
     pub fn set_linear(&mut self, values: &[f64]) {
         assert_eq!(values.len(), self.len, "linear part of the window's length");
+        self.closed = None;
         self.linear.copy_from_slice(values);
         if let Some(nz) = self.sparse.get_mut() {
             nz.linear.clear();
@@ -237,7 +285,6 @@ impl LocalQuadratic {
 
     /// Adds a constant.
     pub fn add_constant(&mut self, value: f64) {
-        self.sparse.take();
         self.constant += value;
     }
 
@@ -250,7 +297,7 @@ impl LocalQuadratic {
             other.offset >= self.offset && other.offset + other.len <= self.offset + self.len,
             "window of the added form must lie inside this one"
         );
-        self.sparse.take();
+        self.changed();
         let shift = other.offset - self.offset;
         let (n, m) = (self.len, other.len);
         for i in 0..m {
@@ -269,6 +316,9 @@ impl LocalQuadratic {
     /// `q(x)`.
     pub fn value(&self, x: &[f64]) -> f64 {
         let w = self.window(x);
+        if let Some(closed) = &self.closed {
+            return self.constant + closed.evaluate(w, None);
+        }
         let nz = self.nonzeros();
         // Four interleaved partial sums: one running sum would be a chain of dependent
         // additions (the objective and the constraints are evaluated at every trial point).
@@ -394,11 +444,6 @@ mod tests {
         q.add_hessian(1.0, &mut hess);
         assert_eq!(hess, hess.transpose());
 
-        // The value from the window gradient: `w . (grad q + g) / 2 + c`.
-        let mut window = [0.0; 3];
-        let value = q.value_and_window_gradient(&x, &mut window);
-        assert_eq!(window, [grad[1], grad[2], grad[3]]);
-        assert!((value - q.value(&x)).abs() < 1e-14 * q.value(&x).abs().max(1.0));
         assert!(q.value(&x).abs() > 1.0, "a value that could be wrong");
     }
 }

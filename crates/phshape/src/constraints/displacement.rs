@@ -1,7 +1,7 @@
 //! Segment displacement (eqs. 7 and 8, corrected):
 //! `Delta p_i = integral_0^1 h(alpha_i, beta_i) dt`, and its sums over runs of segments.
 
-use super::{add_im_product, add_re_product, Window, BERNSTEIN2_GRAM};
+use super::{add_im_product, add_re_product, ClosedForm, SegmentPart, Window, BERNSTEIN2_GRAM};
 use crate::layout::{Component, Layout, Mode};
 use crate::quadratic::LocalQuadratic;
 
@@ -44,7 +44,21 @@ pub fn displacement_between_knots(layout: Layout, from: usize, to: usize) -> [Lo
     if layout.mode == Mode::Planar {
         debug_assert!(forms[2].is_affine());
     }
-    forms
+    with_closed_forms(layout, to - from, forms)
+}
+
+/// The three displacement forms over `segments` segments, with their closed forms.
+pub(crate) fn with_closed_forms(
+    layout: Layout,
+    segments: usize,
+    forms: [LocalQuadratic; 3],
+) -> [LocalQuadratic; 3] {
+    let mut axis = 0;
+    forms.map(|form| {
+        let part = SegmentPart::Displacement(axis);
+        axis += 1;
+        form.with_closed_form(ClosedForm::segments(layout.mode, part, segments))
+    })
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! The bending energy of eq. 13, a discrete energy of the coefficients:
 //! `f = sum_i |a_{i-1} - 2 a_i + a_{i+1}|^2 + |b_{i-1} - 2 b_i + b_{i+1}|^2`.
 
-use super::{add_re_product, Window};
+use super::{add_re_product, ClosedForm, Window};
 use crate::layout::{Component, Layout};
 use crate::quadratic::LocalQuadratic;
 use nalgebra::Complex;
@@ -23,7 +23,7 @@ pub fn bending_energy(layout: Layout, segment: usize) -> LocalQuadratic {
             );
         add_re_product(&mut form, 1.0, &second_difference, &second_difference);
     }
-    form
+    form.with_closed_form(ClosedForm::second_difference(layout.mode))
 }
 
 #[cfg(test)]

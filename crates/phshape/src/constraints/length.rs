@@ -1,6 +1,6 @@
 //! Segment arc length (eq. 11): `L_i = integral_0^1 |alpha_i|^2 + |beta_i|^2 dt`, exact.
 
-use super::{add_re_product, Window, BERNSTEIN2_GRAM};
+use super::{add_re_product, ClosedForm, SegmentPart, Window, BERNSTEIN2_GRAM};
 use crate::layout::{Component, Layout};
 use crate::quadratic::LocalQuadratic;
 
@@ -17,7 +17,7 @@ pub fn segment_length(layout: Layout, segment: usize) -> LocalQuadratic {
             }
         }
     }
-    form
+    form.with_closed_form(ClosedForm::segments(layout.mode, SegmentPart::Length, 1))
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@
 //! the direction form of a knot tangent (linear), and the bending energy of eq. 13. They are
 //! built here once per problem from complex linear functionals of the coefficients.
 
+mod closed_form;
 mod curve_energy;
 mod displacement;
 mod elastic_energy;
@@ -13,7 +14,9 @@ mod energy;
 mod length;
 mod tangent;
 
+pub(crate) use closed_form::{displacement_and_gradients, ClosedForm, SegmentPart};
 pub use curve_energy::curve_energy_terms;
+pub(crate) use displacement::with_closed_forms;
 pub use displacement::{displacement_between_knots, segment_displacement};
 pub use elastic_energy::{elastic_energy_nodes, ElasticNode, ELASTIC_NODES};
 pub use energy::bending_energy;

@@ -35,8 +35,6 @@ struct Scratch {
     jacobian: RowWindows,
     gauge: RowWindows,
     orbit: Vec<f64>,
-    /// One link's gradient on its window.
-    link_row: Vec<f64>,
     /// A step's coefficient part, and the retracted coefficients.
     step: Vec<f64>,
     retracted: Vec<f64>,
@@ -102,7 +100,6 @@ impl LiftedProblem {
             jacobian: problem.jacobian_pattern(),
             gauge: problem.gauge_pattern(),
             orbit: vec![0.0; nx],
-            link_row: vec![0.0; markers.max_window()],
             step: vec![0.0; nx],
             retracted: vec![0.0; nx],
         });
@@ -222,14 +219,16 @@ impl Problem for LiftedProblem {
         let (inner, links) = values.split_at_mut(self.inner.num_constraints());
         self.inner.constraints(&s.x, inner);
         let axes = self.markers.axes;
-        for (l, (_, forms)) in self.markers.links.iter().enumerate() {
-            for (a, form) in forms.iter().take(axes).enumerate() {
+        let cache = self.markers.link_values(&s.x);
+        for l in 0..self.num_links() {
+            for a in 0..axes {
                 let previous = if l == 0 {
                     0.0
                 } else {
                     y[self.positions[l - 1] + a]
                 };
-                links[axes * l + a] = form.value(&s.x) - (y[self.positions[l] + a] - previous);
+                let value = cache.values[axes * l + a];
+                links[axes * l + a] = value - (y[self.positions[l] + a] - previous);
             }
         }
     }
@@ -265,11 +264,10 @@ impl Problem for LiftedProblem {
             }
         }
         let axes = self.markers.axes;
+        let cache = self.markers.link_values(&s.x);
         for (l, (_, forms)) in self.markers.links.iter().enumerate() {
             for (a, form) in forms.iter().take(axes).enumerate() {
-                let row = &mut s.link_row[..form.len()];
-                row.fill(0.0);
-                form.add_gradient_to_window(&s.x, 1.0, form.offset(), row);
+                let row = cache.gradient(axes * l + a, form.len());
                 let (y_start, out) = jacobian.window_mut(m0 + axes * l + a);
                 out.fill(0.0);
                 for (i, &v) in row.iter().enumerate() {
@@ -321,14 +319,8 @@ impl Problem for LiftedProblem {
         };
         self.inner
             .add_local_lagrangian_hessian(&s.x, inner, &mut sink);
+        self.markers.add_link_curvature(links, &mut sink);
         let axes = self.markers.axes;
-        for (l, (_, forms)) in self.markers.links.iter().enumerate() {
-            for (a, form) in forms.iter().take(axes).enumerate() {
-                if links[axes * l + a] != 0.0 {
-                    form.add_hessian(links[axes * l + a], &mut sink);
-                }
-            }
-        }
         for &at in &self.positions {
             for a in at..at + axes {
                 hessian.band.add_lower(a, a, self.markers.weight);
