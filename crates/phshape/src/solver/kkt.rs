@@ -102,6 +102,8 @@ pub(super) struct NormalEquations {
     schur: f64,
     /// The regularization of the last factorization (zero when the rows needed none).
     shift: f64,
+    /// The rows' values the factorization is of ([`Self::update`]).
+    factored_values: Vec<f64>,
 }
 
 impl NormalEquations {
@@ -177,8 +179,27 @@ impl NormalEquations {
         if a.nrows() > 0 {
             self.reorder(a, border);
             self.input.resize(a.nrows(), 0.0);
+            self.factored_values.reserve(a.values().len());
             self.cholesky
                 .prepare(self.normal.as_ref().expect("ordered"));
+        }
+    }
+
+    /// The normal equations for the rows `a` (the last `border` of them dense), factored
+    /// unless the last factorization is of the same rows: a tracked frame starts where the
+    /// last one ended (its rows do not depend on the data), a fifth of the factorizations
+    /// of a tracked N = 100 vision frame.
+    pub fn update(&mut self, a: &RowWindows, border: usize) {
+        let unchanged = self.ok
+            && border == self.border
+            && a.nrows() == self.order.len() + border
+            && (0..a.nrows() - border).all(|i| {
+                let (start, values) = a.window(i);
+                start == self.starts[i] && values.len() == self.lens[i]
+            })
+            && a.values() == self.factored_values.as_slice();
+        if !unchanged {
+            self.factor(a, border);
         }
     }
 
@@ -186,6 +207,8 @@ impl NormalEquations {
     /// `eps I` if its rows are nearly dependent.
     pub fn factor(&mut self, a: &RowWindows, border: usize) {
         self.ok = false;
+        self.factored_values.clear();
+        self.factored_values.extend_from_slice(a.values());
         if a.nrows() == 0 {
             return;
         }
@@ -1381,6 +1404,39 @@ mod tests {
             }
         }
         assert!(checked >= 40, "{checked} systems checked");
+    }
+
+    #[test]
+    fn updated_normal_equations_follow_the_rows() {
+        // The least-squares multipliers' stationarity `A (g + A^T y)`, largest entry.
+        let stationarity = |normal: &mut NormalEquations, a: &RowWindows, g: &[f64]| {
+            let mut y = vec![0.0; a.nrows()];
+            assert!(normal.multipliers(a, g, &mut y));
+            let mut s = g.to_vec();
+            a.tr_mul_vec_add(&y, 1.0, &mut s);
+            let mut check = vec![0.0; a.nrows()];
+            a.mul_vec(&s, &mut check);
+            check.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        };
+        let (_, a) = system(8, 4);
+        let (_, mut b) = system(8, 4);
+        // The same windows, other values.
+        for row in 0..b.nrows() {
+            for (k, v) in b.window_mut(row).1.iter_mut().enumerate() {
+                *v += 0.1 * ((row + k) as f64).cos();
+            }
+        }
+        let g: Vec<f64> = (0..a.ncols()).map(|i| (i as f64).sin()).collect();
+        let mut normal = NormalEquations::default();
+        normal.update(&a, 0);
+        assert!(stationarity(&mut normal, &a, &g) < 1e-10);
+        // Other values are factored anew; the same ones are kept.
+        normal.update(&b, 0);
+        assert!(stationarity(&mut normal, &b, &g) < 1e-10);
+        normal.update(&b, 0);
+        assert!(stationarity(&mut normal, &b, &g) < 1e-10);
+        // (The old factor would not do: the check can tell.)
+        assert!(stationarity(&mut normal, &a, &g) > 1e-6);
     }
 
     #[test]

@@ -657,7 +657,8 @@ fn tangential_step(ws: &mut SolverWorkspace, radius: f64) {
 
 /// Evaluates `f`, `grad f`, `c`, `J`, the gauge rows and the least-squares multipliers at
 /// `ws.x` (`f` and `c` only without `known`: after an accepted step they are the trial's,
-/// already in `ws.constraints`) and factors the normal equations of `[J; G]`; returns
+/// already in `ws.constraints`) and factors the normal equations of `[J; G]` (unless they
+/// are those of the last factorization: [`NormalEquations::update`]); returns
 /// `(f, |c|_inf, |grad f + J^T lambda + G^T mu|_inf)`.
 fn evaluate<P: Problem>(
     problem: &P,
@@ -686,7 +687,7 @@ fn evaluate<P: Problem>(
         }
         None => ws.rows.copy_rows_from(&ws.gauge_rows, m),
     }
-    ws.normal.factor(&ws.rows, usize::from(ws.orbit.is_some()));
+    ws.normal.update(&ws.rows, usize::from(ws.orbit.is_some()));
     let stationarity = &mut ws.lagrangian_gradient;
     stationarity.copy_from_slice(&ws.gradient);
     if ws
