@@ -56,6 +56,9 @@ struct Nonzeros {
     active: Vec<u32>,
     /// Whether each row of `M` has a nonzero (for [`LocalQuadratic::set_linear`]).
     quadratic_rows: Vec<bool>,
+    /// `M = 0`: the form is `g . w + c`, evaluated with the dense `g` (the IMU direction
+    /// forms, whose `g` is mostly nonzero: one pass instead of the index lists).
+    affine: bool,
 }
 
 /// Gradient buffers of at most this length live on the stack.
@@ -142,6 +145,7 @@ impl LocalQuadratic {
                 linear: Vec::with_capacity(n),
                 active: Vec::with_capacity(n),
                 quadratic_rows: Vec::with_capacity(n),
+                affine: true,
             };
             if n == 0 {
                 return out;
@@ -160,6 +164,7 @@ impl LocalQuadratic {
                     }
                 }
                 let quadratic = row.iter().any(|&m| m != 0.0);
+                out.affine &= !quadratic;
                 out.quadratic_rows.push(quadratic);
                 if g != 0.0 || quadratic {
                     out.active.push(i as u32);
@@ -182,6 +187,12 @@ impl LocalQuadratic {
             return;
         }
         let nz = self.nonzeros();
+        if nz.affine {
+            for (o, g) in out.iter_mut().zip(&self.linear) {
+                *o += scale * g;
+            }
+            return;
+        }
         for &(i, m) in &nz.diagonal {
             out[i as usize] += 2.0 * scale * m * w[i as usize];
         }
@@ -320,6 +331,9 @@ impl LocalQuadratic {
             return self.constant + closed.evaluate(w, None);
         }
         let nz = self.nonzeros();
+        if nz.affine {
+            return self.constant + crate::solver::dot(&self.linear, w);
+        }
         // Four interleaved partial sums: one running sum would be a chain of dependent
         // additions (the objective and the constraints are evaluated at every trial point).
         let mut sums = [0.0; 4];

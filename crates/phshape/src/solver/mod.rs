@@ -23,6 +23,7 @@ mod trust_region;
 
 pub use derivative_check::{check_derivatives, DerivativeCheck};
 pub use hessian::{Chain, Hessian};
+pub(crate) use sparse::dot;
 pub use sparse::{BandCholesky, BandLu, RowWindows, SymmetricBand, SymmetricSink};
 pub use trust_region::{solve, SolverWorkspace};
 
