@@ -395,6 +395,9 @@ mod tests {
     /// that radius over.) No IMU frame takes more than six iterations (they take 3-5): one
     /// that started from a radius its predecessor's last step had cut, for a ratio at the
     /// noise of the merit's last digits, took ten (frame 39 of the second pass, stop 21).
+    /// No P23 frame takes more than eight (they take 4-7): one whose predecessor rejected
+    /// a step below roundoff, and handed over the radius that rejection cut, took nine
+    /// (frame 108, stop 22).
     #[test]
     fn noisy_tracking_converges_on_every_frame_of_repeated_passes() {
         let noise = crate::study::noise::SensorNoise::gaussian(1.0, 2.5);
@@ -409,8 +412,13 @@ mod tests {
                     Termination::Converged,
                     "{sensors:?} frame {i}: {report:?}"
                 );
+                let most = match sensors {
+                    Sensors::Imu => 6,
+                    Sensors::P23 => 8,
+                    _ => usize::MAX,
+                };
                 assert!(
-                    sensors != Sensors::Imu || report.iterations <= 6,
+                    report.iterations <= most,
                     "{sensors:?} frame {i}: {report:?}"
                 );
             }

@@ -853,8 +853,10 @@ pub fn solve<P: Problem>(
     let mut try_full = options.full_space_steps;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
     let mut settled_converged = false;
-    // The radius before the last step's update.
+    // The radius before the last step's update, and after the last update that a measurable
+    // merit reduction decided (a step whose predicted reduction was above roundoff).
     let mut radius_before_step = radius;
+    let mut measured_radius = radius;
     for iteration in restoration_steps..=options.max_iterations {
         ws.last_radius = radius;
         report.iterations = iteration;
@@ -873,11 +875,13 @@ pub fn solve<P: Problem>(
         if violation <= options.constraint_tolerance
             && optimality <= options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
         {
-            // The step that got here says nothing of the next frame's radius: its ratio, at
-            // the last digits of the merit, may have been noise (a noisy N = 3 IMU frame's
-            // last step of 1.9e-9 came out at 0.128 and cut the radius to 4.8e-10; the next
-            // frame started at the warm floor and spent six steps growing it back).
-            ws.last_radius = radius.max(radius_before_step);
+            // The steps that got here say nothing of the next frame's radius: the last one's
+            // ratio, at the last digits of the merit, may have been noise (a noisy N = 3 IMU
+            // frame's last step of 1.9e-9 came out at 0.128 and cut the radius to 4.8e-10;
+            // the next frame started at the warm floor and spent six steps growing it back),
+            // and so is a rejection below roundoff (a noisy N = 3 P23 frame's step of 2.9e-8
+            // cut it from 0.81 to 7.2e-9; the next frame took nine iterations instead of four).
+            ws.last_radius = radius.max(radius_before_step).max(measured_radius);
             report.termination = Termination::Converged;
             return report;
         }
@@ -1148,6 +1152,9 @@ pub fn solve<P: Problem>(
             radius *= 2.0;
         } else if ratio < 0.25 {
             radius = 0.25 * step_norm.min(radius);
+        }
+        if predicted > roundoff {
+            measured_radius = radius;
         }
         if options.record_history {
             ws.history.push(IterationRecord {
