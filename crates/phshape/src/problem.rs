@@ -8,7 +8,7 @@
 use crate::constraints::{
     bending_energy, curve_energy_terms, direction_coefficients, displacement_and_gradients,
     displacement_between_knots, elastic_energy_nodes, knot_direction, segment_length,
-    with_closed_forms, ElasticNode,
+    set_closed_forms, ElasticNode,
 };
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
@@ -126,7 +126,8 @@ impl Templates {
                 form.add_scaled(1.0, part);
             }
         }
-        with_closed_forms(layout, to - from, forms)
+        set_closed_forms(layout, to - from, &mut forms);
+        forms
     }
 }
 

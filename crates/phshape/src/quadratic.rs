@@ -78,13 +78,14 @@ impl LocalQuadratic {
         }
     }
 
-    /// This form, evaluated from now on by `closed` (which must be its quadratic part: a
-    /// debug build checks it at a point).
+    /// Evaluates this form from now on by `closed` (which must be its quadratic part: a
+    /// debug build checks it at a point). In place: a form is a few hundred bytes, and the
+    /// moves of building by value were a visible share of a cold N = 3 solve.
     ///
     /// # Panics
     /// If `closed` is on a window of another length, or (debug builds) disagrees with the
     /// form.
-    pub(crate) fn with_closed_form(mut self, closed: ClosedForm) -> Self {
+    pub(crate) fn set_closed_form(&mut self, closed: ClosedForm) {
         assert_eq!(
             closed.window_len(),
             self.len,
@@ -110,7 +111,6 @@ impl LocalQuadratic {
             }
         }
         self.closed = Some(closed);
-        self
     }
 
     /// This form without its closed form (evaluated through its nonzeros), for tests.

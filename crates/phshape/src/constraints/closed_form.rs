@@ -21,14 +21,21 @@
 //! about 80 multiply-adds this way, against some 450 instructions through the triplets (a
 //! tracked N = 3 fusion frame spent a quarter of its instructions in them).
 //!
-//! The planar mode is the same with real pairs `(a_j, b_j)`, and `Delta z = 0`.
+//! The code scales `u` and `v` by `1 / 120` (no division per evaluation). The planar mode
+//! is the same with real pairs `(a_j, b_j)`, and `Delta z = 0`: its imaginary parts are
+//! never summed.
 
 use crate::layout::Mode;
 
-/// `120` times the Gram matrix `integral_0^1 c_j conj d_k dt` of one segment's quadratic
+/// `W / 120`: the Gram matrix `integral_0^1 c_j conj d_k dt` of one segment's quadratic
 /// Bernstein control values, written in its three coefficient pairs (the control values
-/// are `(c_0 + c_1) / 2, c_1, (c_1 + c_2) / 2`).
-const SEGMENT_GRAM_120: [[f64; 3]; 3] = [[6.0, 13.0, 1.0], [13.0, 54.0, 13.0], [1.0, 13.0, 6.0]];
+/// are `(c_0 + c_1) / 2, c_1, (c_1 + c_2) / 2`). The sums below are `u = W a / 120` and
+/// `v = W b / 120`, so that no evaluation divides.
+const SEGMENT_GRAM: [[f64; 3]; 3] = [
+    [6.0 / 120.0, 13.0 / 120.0, 1.0 / 120.0],
+    [13.0 / 120.0, 54.0 / 120.0, 13.0 / 120.0],
+    [1.0 / 120.0, 13.0 / 120.0, 6.0 / 120.0],
+];
 
 /// Which integral of a segment a form is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -140,7 +147,7 @@ impl ClosedForm {
 }
 
 /// Segment `s`'s three pairs (from pair `s` of the window) and their Gram-weighted sums
-/// `u = W a`, `v = W b`.
+/// `u = W a / 120`, `v = W b / 120`.
 #[inline(always)]
 fn segment_pairs<const BLOCK: usize>(
     w: &[f64],
@@ -152,16 +159,36 @@ fn segment_pairs<const BLOCK: usize>(
         pair::<BLOCK>(w, s + 2),
     ];
     let (mut u, mut v) = ([[0.0; 2]; 3], [[0.0; 2]; 3]);
-    for (j, row) in SEGMENT_GRAM_120.iter().enumerate() {
+    for (j, row) in SEGMENT_GRAM.iter().enumerate() {
         for (k, &g) in row.iter().enumerate() {
             let (a, b) = p[k];
             u[j][0] += g * a[0];
-            u[j][1] += g * a[1];
             v[j][0] += g * b[0];
-            v[j][1] += g * b[1];
+            // (The planar mode's imaginary parts are zero: not summed.)
+            if BLOCK == 4 {
+                u[j][1] += g * a[1];
+                v[j][1] += g * b[1];
+            }
         }
     }
     (p, u, v)
+}
+
+/// `Re(conj x y)`, the real dot product of two complex numbers (of the real parts alone in
+/// the planar mode).
+#[inline(always)]
+fn dot<const BLOCK: usize>(x: Complex, y: Complex) -> f64 {
+    if BLOCK == 4 {
+        x[0] * y[0] + x[1] * y[1]
+    } else {
+        x[0] * y[0]
+    }
+}
+
+/// `Im(conj y x)`: `Im(x conj y)`.
+#[inline(always)]
+fn cross(x: Complex, y: Complex) -> f64 {
+    x[1] * y[0] - x[0] * y[1]
 }
 
 /// [`Shape::Segments`]: the value, and the gradient into `gradient`'s window.
@@ -174,22 +201,21 @@ fn segment_sum<const BLOCK: usize>(
     let mut value = 0.0;
     for s in 0..segments {
         let (p, u, v) = segment_pairs::<BLOCK>(w, s);
-        // `a . u` is `Re(conj a u)`.
-        let dot = |x: Complex, y: Complex| x[0] * y[0] + x[1] * y[1];
         let mut sum = 0.0;
         for j in 0..3 {
             let (a, b) = p[j];
             sum += match part {
-                SegmentPart::Length => dot(a, u[j]) + dot(b, v[j]),
-                SegmentPart::Displacement(0) => dot(a, u[j]) - dot(b, v[j]),
-                // Re and Im of `u_j conj b_j`, twice the halves of `/ 120`.
-                SegmentPart::Displacement(1) => 2.0 * dot(u[j], b),
-                _ => 2.0 * (u[j][1] * b[0] - u[j][0] * b[1]),
+                SegmentPart::Length => dot::<BLOCK>(a, u[j]) + dot::<BLOCK>(b, v[j]),
+                SegmentPart::Displacement(0) => dot::<BLOCK>(a, u[j]) - dot::<BLOCK>(b, v[j]),
+                // Re and Im of `u_j conj b_j`, twice (the Hopf map's `2 alpha conj beta`).
+                SegmentPart::Displacement(1) => 2.0 * dot::<BLOCK>(u[j], b),
+                _ if BLOCK == 4 => 2.0 * cross(u[j], b),
+                _ => 0.0,
             };
         }
-        value += sum / 120.0;
+        value += sum;
         if let Some((scale, out)) = gradient.as_mut() {
-            let c = *scale / 60.0;
+            let c = 2.0 * *scale;
             for j in 0..3 {
                 let (uj, vj) = ([c * u[j][0], c * u[j][1]], [c * v[j][0], c * v[j][1]]);
                 let (ga, gb) = match part {
@@ -230,7 +256,7 @@ fn second_difference<const BLOCK: usize>(w: &[f64], gradient: Option<(f64, &mut 
 /// The displacement over `segments` consecutive segments, every coordinate at once: its
 /// coordinates (`axes`: 2 planar, 3 spatial) into `values`, and their gradients on the
 /// window `w` into `gradients` (`axes` rows of the window's length, one after the other;
-/// overwritten). One `u = W a`, `v = W b` per segment serves the three coordinates (the
+/// overwritten). One `u`, `v` per segment serves the three coordinates (the
 /// forms one at a time compute them three times).
 pub(crate) fn displacement_and_gradients(
     mode: Mode,
@@ -259,21 +285,21 @@ fn displacement_in<const BLOCK: usize>(
     let (mut dx, mut dy, mut dz) = (0.0, 0.0, 0.0);
     for s in 0..segments {
         let (p, u, v) = segment_pairs::<BLOCK>(w, s);
-        let (mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0);
         for j in 0..3 {
             let (a, b) = p[j];
-            sx += a[0] * u[j][0] + a[1] * u[j][1] - b[0] * v[j][0] - b[1] * v[j][1];
-            sy += u[j][0] * b[0] + u[j][1] * b[1];
-            sz += u[j][1] * b[0] - u[j][0] * b[1];
+            dx += dot::<BLOCK>(a, u[j]) - dot::<BLOCK>(b, v[j]);
+            dy += dot::<BLOCK>(u[j], b);
+            if BLOCK == 4 {
+                dz += cross(u[j], b);
+            }
         }
-        dx += sx / 120.0;
-        dy += sy / 60.0;
-        dz += sz / 60.0;
         let (gx, rest) = gradients.split_at_mut(len);
         let (gy, gz) = rest.split_at_mut(len);
         for j in 0..3 {
-            let c = 1.0 / 60.0;
-            let (uj, vj) = ([c * u[j][0], c * u[j][1]], [c * v[j][0], c * v[j][1]]);
+            let (uj, vj) = (
+                [2.0 * u[j][0], 2.0 * u[j][1]],
+                [2.0 * v[j][0], 2.0 * v[j][1]],
+            );
             add_pair::<BLOCK>(gx, s + j, uj, [-vj[0], -vj[1]]);
             add_pair::<BLOCK>(gy, s + j, vj, uj);
             if BLOCK == 4 {
@@ -282,9 +308,9 @@ fn displacement_in<const BLOCK: usize>(
         }
     }
     values[0] = dx;
-    values[1] = dy;
+    values[1] = 2.0 * dy;
     if axes == 3 {
-        values[2] = dz;
+        values[2] = 2.0 * dz;
     }
 }
 

@@ -44,21 +44,16 @@ pub fn displacement_between_knots(layout: Layout, from: usize, to: usize) -> [Lo
     if layout.mode == Mode::Planar {
         debug_assert!(forms[2].is_affine());
     }
-    with_closed_forms(layout, to - from, forms)
+    set_closed_forms(layout, to - from, &mut forms);
+    forms
 }
 
-/// The three displacement forms over `segments` segments, with their closed forms.
-pub(crate) fn with_closed_forms(
-    layout: Layout,
-    segments: usize,
-    forms: [LocalQuadratic; 3],
-) -> [LocalQuadratic; 3] {
-    let mut axis = 0;
-    forms.map(|form| {
+/// Gives the three displacement forms over `segments` segments their closed forms.
+pub(crate) fn set_closed_forms(layout: Layout, segments: usize, forms: &mut [LocalQuadratic; 3]) {
+    for (axis, form) in forms.iter_mut().enumerate() {
         let part = SegmentPart::Displacement(axis);
-        axis += 1;
-        form.with_closed_form(ClosedForm::segments(layout.mode, part, segments))
-    })
+        form.set_closed_form(ClosedForm::segments(layout.mode, part, segments));
+    }
 }
 
 #[cfg(test)]

@@ -23,7 +23,8 @@ pub fn bending_energy(layout: Layout, segment: usize) -> LocalQuadratic {
             );
         add_re_product(&mut form, 1.0, &second_difference, &second_difference);
     }
-    form.with_closed_form(ClosedForm::second_difference(layout.mode))
+    form.set_closed_form(ClosedForm::second_difference(layout.mode));
+    form
 }
 
 #[cfg(test)]

@@ -17,7 +17,8 @@ pub fn segment_length(layout: Layout, segment: usize) -> LocalQuadratic {
             }
         }
     }
-    form.with_closed_form(ClosedForm::segments(layout.mode, SegmentPart::Length, 1))
+    form.set_closed_form(ClosedForm::segments(layout.mode, SegmentPart::Length, 1));
+    form
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@ mod tangent;
 
 pub(crate) use closed_form::{displacement_and_gradients, ClosedForm, SegmentPart};
 pub use curve_energy::curve_energy_terms;
-pub(crate) use displacement::with_closed_forms;
+pub(crate) use displacement::set_closed_forms;
 pub use displacement::{displacement_between_knots, segment_displacement};
 pub use elastic_energy::{elastic_energy_nodes, ElasticNode, ELASTIC_NODES};
 pub use energy::bending_energy;
