@@ -7,8 +7,8 @@
 //! windows are short and the assembled Jacobians and Hessians are banded.
 //!
 //! The model's segment forms (lengths, displacements, the terms of eq. 13) also carry their
-//! closed form ([`ClosedForm`]), by which their values and gradients are evaluated; the
-//! matrix still gives their Hessians.
+//! closed form (`constraints::closed_form`), by which their values and gradients are
+//! evaluated; the matrix still gives their Hessians.
 
 use crate::constraints::ClosedForm;
 use crate::solver::SymmetricSink;
@@ -111,6 +111,10 @@ impl LocalQuadratic {
             }
         }
         self.closed = Some(closed);
+        // The value and the gradients no longer make the compressed nonzeros, and the
+        // Hessian still reads them: made now, so that a tracked frame whose model first
+        // needs a form's curvature allocates nothing.
+        self.nonzeros();
     }
 
     /// This form without its closed form (evaluated through its nonzeros), for tests.
