@@ -18,8 +18,8 @@
 //! `grad Delta y = (v_j, u_j) / 60`, `grad Delta z = (i v_j, -i u_j) / 60` (a complex number
 //! standing for its real and imaginary part). The term of eq. 13 is `|e_a|^2 + |e_b|^2` with
 //! `e = c_0 - 2 c_1 + c_2`, gradient `2 e (1, -2, 1)`. A segment's value and gradient cost
-//! about 80 multiply-adds this way, against some 450 instructions through the triplets (a
-//! tracked N = 3 fusion frame spent a quarter of its instructions in them).
+//! about 80 multiply-adds this way, against some 450 instructions per form through the
+//! triplets (a tracked N = 3 fusion frame spent a quarter of its instructions in them).
 //!
 //! The code scales `u` and `v` by `1 / 120` (no division per evaluation). The planar mode
 //! is the same with real pairs `(a_j, b_j)`, and `Delta z = 0`: its imaginary parts are
@@ -191,6 +191,39 @@ fn cross(x: Complex, y: Complex) -> f64 {
     x[1] * y[0] - x[0] * y[1]
 }
 
+/// Pair `j`'s term of `part` in its segment's value, from the pair `(a, b)` and its sums
+/// `u_j`, `v_j`.
+#[inline(always)]
+fn term<const BLOCK: usize>(part: SegmentPart, (a, b): Pair, u: Complex, v: Complex) -> f64 {
+    match part {
+        SegmentPart::Length => dot::<BLOCK>(a, u) + dot::<BLOCK>(b, v),
+        SegmentPart::Displacement(0) => dot::<BLOCK>(a, u) - dot::<BLOCK>(b, v),
+        // Re and Im of `u_j conj b_j`, twice (the Hopf map's `2 alpha conj beta`).
+        SegmentPart::Displacement(1) => 2.0 * dot::<BLOCK>(u, b),
+        _ if BLOCK == 4 => 2.0 * cross(u, b),
+        _ => 0.0,
+    }
+}
+
+/// The gradient of `part` on pair `j` (its `a` and `b` parts) from `c u_j` and `c v_j`,
+/// `c` twice the scale.
+#[inline(always)]
+fn gradient_term(part: SegmentPart, u: Complex, v: Complex) -> (Complex, Complex) {
+    match part {
+        SegmentPart::Length => (u, v),
+        SegmentPart::Displacement(0) => (u, [-v[0], -v[1]]),
+        SegmentPart::Displacement(1) => (v, u),
+        // `i v` and `-i u`.
+        _ => ([-v[1], v[0]], [u[1], -u[0]]),
+    }
+}
+
+/// `c z` for a complex `z`.
+#[inline(always)]
+fn scaled(c: f64, z: Complex) -> Complex {
+    [c * z[0], c * z[1]]
+}
+
 /// [`Shape::Segments`]: the value, and the gradient into `gradient`'s window.
 fn segment_sum<const BLOCK: usize>(
     part: SegmentPart,
@@ -201,30 +234,13 @@ fn segment_sum<const BLOCK: usize>(
     let mut value = 0.0;
     for s in 0..segments {
         let (p, u, v) = segment_pairs::<BLOCK>(w, s);
-        let mut sum = 0.0;
-        for j in 0..3 {
-            let (a, b) = p[j];
-            sum += match part {
-                SegmentPart::Length => dot::<BLOCK>(a, u[j]) + dot::<BLOCK>(b, v[j]),
-                SegmentPart::Displacement(0) => dot::<BLOCK>(a, u[j]) - dot::<BLOCK>(b, v[j]),
-                // Re and Im of `u_j conj b_j`, twice (the Hopf map's `2 alpha conj beta`).
-                SegmentPart::Displacement(1) => 2.0 * dot::<BLOCK>(u[j], b),
-                _ if BLOCK == 4 => 2.0 * cross(u[j], b),
-                _ => 0.0,
-            };
-        }
-        value += sum;
+        value += (0..3)
+            .map(|j| term::<BLOCK>(part, p[j], u[j], v[j]))
+            .sum::<f64>();
         if let Some((scale, out)) = gradient.as_mut() {
             let c = 2.0 * *scale;
             for j in 0..3 {
-                let (uj, vj) = ([c * u[j][0], c * u[j][1]], [c * v[j][0], c * v[j][1]]);
-                let (ga, gb) = match part {
-                    SegmentPart::Length => (uj, vj),
-                    SegmentPart::Displacement(0) => (uj, [-vj[0], -vj[1]]),
-                    SegmentPart::Displacement(1) => (vj, uj),
-                    // `i v` and `-i u`.
-                    _ => ([-vj[1], vj[0]], [uj[1], -uj[0]]),
-                };
+                let (ga, gb) = gradient_term(part, scaled(c, u[j]), scaled(c, v[j]));
                 add_pair::<BLOCK>(out, s + j, ga, gb);
             }
         }
@@ -282,35 +298,21 @@ fn displacement_in<const BLOCK: usize>(
     debug_assert_eq!(len, (segments + 2) * BLOCK);
     debug_assert_eq!(gradients.len(), axes * len);
     gradients.fill(0.0);
-    let (mut dx, mut dy, mut dz) = (0.0, 0.0, 0.0);
+    values[..axes].fill(0.0);
     for s in 0..segments {
         let (p, u, v) = segment_pairs::<BLOCK>(w, s);
-        for j in 0..3 {
-            let (a, b) = p[j];
-            dx += dot::<BLOCK>(a, u[j]) - dot::<BLOCK>(b, v[j]);
-            dy += dot::<BLOCK>(u[j], b);
-            if BLOCK == 4 {
-                dz += cross(u[j], b);
+        for (axis, (value, rows)) in values
+            .iter_mut()
+            .zip(gradients.chunks_exact_mut(len))
+            .enumerate()
+        {
+            let part = SegmentPart::Displacement(axis);
+            for j in 0..3 {
+                *value += term::<BLOCK>(part, p[j], u[j], v[j]);
+                let (ga, gb) = gradient_term(part, scaled(2.0, u[j]), scaled(2.0, v[j]));
+                add_pair::<BLOCK>(rows, s + j, ga, gb);
             }
         }
-        let (gx, rest) = gradients.split_at_mut(len);
-        let (gy, gz) = rest.split_at_mut(len);
-        for j in 0..3 {
-            let (uj, vj) = (
-                [2.0 * u[j][0], 2.0 * u[j][1]],
-                [2.0 * v[j][0], 2.0 * v[j][1]],
-            );
-            add_pair::<BLOCK>(gx, s + j, uj, [-vj[0], -vj[1]]);
-            add_pair::<BLOCK>(gy, s + j, vj, uj);
-            if BLOCK == 4 {
-                add_pair::<BLOCK>(gz, s + j, [-vj[1], vj[0]], [uj[1], -uj[0]]);
-            }
-        }
-    }
-    values[0] = dx;
-    values[1] = 2.0 * dy;
-    if axes == 3 {
-        values[2] = 2.0 * dz;
     }
 }
 
