@@ -459,10 +459,62 @@ pub(super) struct LiftedKkt {
     /// Per eliminated unknown, the first and last position of the rows touching it.
     touch: Vec<(usize, usize)>,
     any_eliminated: bool,
+    /// Where each value of `A`'s rows and of the chain's rows goes ([`plan_rows`]), made at
+    /// the first factorization in a new order (`planned`): the assembly then adds each
+    /// value at its stored index, without the order's lookups and the band's index
+    /// arithmetic per entry.
+    row_plan: Vec<RowTarget>,
+    chain_plan: Vec<RowTarget>,
+    planned: bool,
 }
 
 /// Position of an eliminated unknown: none.
 const ELIMINATED: usize = usize::MAX;
+
+/// Where one value of a row's window goes in the assembled system ([`LiftedKkt`]'s plans).
+#[derive(Clone, Copy, Debug)]
+enum RowTarget {
+    /// The band storage indices of the entry below the diagonal and of its transpose
+    /// ([`NO_ENTRY`] when the assembly keeps the upper triangle only).
+    Band(usize, usize),
+    /// An entry on an eliminated unknown: a coupling of its rows.
+    Coupling { unknown: usize, row: usize },
+}
+
+/// No second entry ([`RowTarget::Band`]).
+const NO_ENTRY: usize = usize::MAX;
+
+/// The targets of `rows`' values (by value offset), the rows being the system's unknowns
+/// `first ..`.
+fn plan_rows(
+    plan: &mut Vec<RowTarget>,
+    rows: &RowWindows,
+    first: usize,
+    (eliminated, position): (&[bool], &[usize]),
+    lu: &BandLu,
+    upper: bool,
+) {
+    plan.clear();
+    plan.resize(rows.values().len(), RowTarget::Band(NO_ENTRY, NO_ENTRY));
+    for k in 0..rows.nrows() {
+        let (start, v) = rows.window(k);
+        let offset = rows.value_offset(k);
+        for (d, target) in plan[offset..offset + v.len()].iter_mut().enumerate() {
+            let col = start + d;
+            *target = if eliminated[col] {
+                RowTarget::Coupling {
+                    unknown: col,
+                    row: first + k,
+                }
+            } else {
+                // (A row comes after the unknowns: the first entry is the upper one.)
+                let (pr, pc) = (position[first + k], position[col]);
+                let lower = if upper { NO_ENTRY } else { lu.index(pr, pc) };
+                RowTarget::Band(lu.index(pc, pr), lower)
+            };
+        }
+    }
+}
 
 impl LiftedKkt {
     fn reorder(&mut self, w: &Hessian, a: &RowWindows) {
@@ -478,6 +530,13 @@ impl LiftedKkt {
         self.signature.clear();
         self.signature.extend((0..r).map(|i| a.window(i).0));
         self.signature.extend([n, c]);
+        self.planned = false;
+        // (Room for the plans now: the first factorization in this order may be a tracked
+        // frame's.)
+        self.row_plan.clear();
+        self.row_plan.reserve(a.values().len());
+        self.chain_plan.clear();
+        self.chain_plan.reserve(chain.values().len());
         self.num_rows = r;
         // Diagonal unknowns are eliminated (only without a chain: the lifted markers replace
         // it), their rows' couplings through them entering as a row-row block.
@@ -866,30 +925,43 @@ impl LiftedKkt {
             return false;
         }
         self.found_couplings.clear();
-        let mut put_rows = |first: usize, rows: &RowWindows| {
-            for k in 0..rows.nrows() {
-                let (start, v) = rows.window(k);
-                for (d, &value) in v.iter().enumerate() {
-                    if value == 0.0 {
-                        continue;
-                    }
-                    if self.eliminated[start + d] {
-                        self.found_couplings.push((start + d, first + k, value));
-                    } else {
-                        // (A row comes after the unknowns: the second entry is the upper.)
-                        if !upper {
-                            self.lu.add(pos[first + k], pos[start + d], value);
+        if !self.planned {
+            let order = (self.eliminated.as_slice(), pos.as_slice());
+            plan_rows(&mut self.row_plan, a, n, order, &self.lu, upper);
+            if !self.dense_chain {
+                plan_rows(
+                    &mut self.chain_plan,
+                    chain.rows(),
+                    n + r,
+                    order,
+                    &self.lu,
+                    upper,
+                );
+            }
+            self.planned = true;
+        }
+        let mut put_rows = |plan: &[RowTarget], rows: &RowWindows| {
+            for (&target, &value) in plan.iter().zip(rows.values()) {
+                match target {
+                    RowTarget::Band(first, second) => {
+                        self.lu.add_at(first, value);
+                        if second != NO_ENTRY {
+                            self.lu.add_at(second, value);
                         }
-                        self.lu.add(pos[start + d], pos[first + k], value);
+                    }
+                    RowTarget::Coupling { unknown, row } => {
+                        if value != 0.0 {
+                            self.found_couplings.push((unknown, row, value));
+                        }
                     }
                 }
             }
         };
-        put_rows(n, a);
+        put_rows(&self.row_plan, a);
         if self.dense_chain {
             self.add_dense_chain(w);
         } else {
-            put_rows(n + r, chain.rows());
+            put_rows(&self.chain_plan, chain.rows());
             // -T, T = L^{-1} D^{-1} L^{-T}.
             let s = chain.group_size();
             let inverse = |group: usize| 1.0 / chain.weights()[group];

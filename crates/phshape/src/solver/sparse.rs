@@ -707,6 +707,22 @@ impl BandLu {
         i * self.width() + (j + self.kl - i)
     }
 
+    /// Where entry `(i, j)` (inside the band) is stored, for [`Self::add_at`]: an assembly
+    /// that adds to the same entries every time can look it up once.
+    pub(crate) fn index(&self, i: usize, j: usize) -> usize {
+        debug_assert!(
+            j + self.kl >= i && j <= i + self.ku,
+            "({i}, {j}) outside the band"
+        );
+        self.at(i, j)
+    }
+
+    /// Adds `value` at the entry stored at `index` ([`Self::index`]).
+    #[inline]
+    pub(crate) fn add_at(&mut self, index: usize, value: f64) {
+        self.data[index] += value;
+    }
+
     /// Adds `value` at `(i, j)`, inside the band.
     ///
     /// # Panics
