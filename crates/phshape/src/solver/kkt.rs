@@ -474,8 +474,9 @@ const ELIMINATED: usize = usize::MAX;
 /// Where one value of a row's window goes in the assembled system ([`LiftedKkt`]'s plans).
 #[derive(Clone, Copy, Debug)]
 enum RowTarget {
-    /// The band storage indices of the entry below the diagonal and of its transpose
-    /// ([`NO_ENTRY`] when the assembly keeps the upper triangle only).
+    /// The band storage indices of the entry above the diagonal (the row's unknown comes
+    /// after the column's) and of its transpose below ([`NO_ENTRY`] when the assembly
+    /// keeps the upper triangle only).
     Band(usize, usize),
     /// An entry on an eliminated unknown: a coupling of its rows.
     Coupling { unknown: usize, row: usize },
