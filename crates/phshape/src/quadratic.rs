@@ -248,7 +248,7 @@ impl LocalQuadratic {
 
     /// True when the form has no quadratic part (a linear or affine constraint).
     pub fn is_affine(&self) -> bool {
-        self.matrix.iter().all(|&v| v == 0.0)
+        self.nonzeros().affine
     }
 
     /// Adds `scale * (p q^T + q p^T) / 2` to `M` for window-local vectors `p`, `q`.

@@ -496,13 +496,12 @@ fn plan_rows(
     upper: bool,
 ) {
     plan.clear();
-    plan.resize(rows.values().len(), RowTarget::Band(NO_ENTRY, NO_ENTRY));
+    // (The rows' values lie one row after another: the plan follows them in order.)
     for k in 0..rows.nrows() {
         let (start, v) = rows.window(k);
-        let offset = rows.value_offset(k);
-        for (d, target) in plan[offset..offset + v.len()].iter_mut().enumerate() {
-            let col = start + d;
-            *target = if eliminated[col] {
+        debug_assert_eq!(plan.len(), rows.value_offset(k));
+        plan.extend((start..start + v.len()).map(|col| {
+            if eliminated[col] {
                 RowTarget::Coupling {
                     unknown: col,
                     row: first + k,
@@ -512,9 +511,10 @@ fn plan_rows(
                 let (pr, pc) = (position[first + k], position[col]);
                 let lower = if upper { NO_ENTRY } else { lu.index(pr, pc) };
                 RowTarget::Band(lu.index(pc, pr), lower)
-            };
-        }
+            }
+        }));
     }
+    debug_assert_eq!(plan.len(), rows.values().len());
 }
 
 impl LiftedKkt {
