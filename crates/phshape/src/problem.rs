@@ -17,6 +17,7 @@ use crate::solver::{Chain, Hessian, Problem, RowWindows, SymmetricBand, Symmetri
 use nalgebra::DMatrix;
 use std::cell::RefCell;
 
+mod curvature;
 mod formulation;
 mod lifted;
 pub(crate) use formulation::Formulation;
@@ -923,8 +924,20 @@ impl ReconstructionProblem {
         sink: &mut impl SymmetricSink,
         curvature: bool,
     ) {
-        let mut cache = self.constant_hessian.borrow_mut();
-        if !cache.valid {
+        // (Affine residual forms have no curvature term: `curvature` changes nothing then.)
+        if let Some(band) = self.constant_objective_hessian(x) {
+            sink.add_band(&band);
+        } else {
+            self.add_local_objective_terms(x, sink, curvature);
+        }
+    }
+
+    /// The local objective Hessian when it does not depend on `x` ([`ConstantHessian`]),
+    /// summed at the first call after the data or the active sensors changed; `None` when
+    /// it depends on `x`. Its band is `num_variables() x hessian_bandwidth()`.
+    fn constant_objective_hessian(&self, x: &[f64]) -> Option<std::cell::Ref<'_, SymmetricBand>> {
+        if !self.constant_hessian.borrow().valid {
+            let mut cache = self.constant_hessian.borrow_mut();
             cache.valid = true;
             cache.constant = self.elastic.is_empty()
                 && self
@@ -938,12 +951,10 @@ impl ReconstructionProblem {
                 self.add_local_objective_terms(x, &mut cache.band, false);
             }
         }
-        // (Affine residual forms have no curvature term: `curvature` changes nothing then.)
-        if cache.constant {
-            sink.add_band(&cache.band);
-        } else {
-            self.add_local_objective_terms(x, sink, curvature);
-        }
+        std::cell::Ref::filter_map(self.constant_hessian.borrow(), |c| {
+            c.constant.then_some(&c.band)
+        })
+        .ok()
     }
 
     /// Sizes [`ConstantHessian`]'s band for this problem (its constructors' last step).

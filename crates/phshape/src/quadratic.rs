@@ -416,6 +416,23 @@ impl LocalQuadratic {
         });
     }
 
+    /// The nonzeros of the Hessian `2 M` on and below the diagonal, `(i, j, value)` with
+    /// `i >= j` in whole-vector indices: what [`Self::add_hessian`] adds at scale one.
+    pub(crate) fn hessian_entries(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        let nz = self.nonzeros();
+        let at = |i: u32| self.offset + i as usize;
+        let diagonal = nz
+            .diagonal
+            .iter()
+            .map(move |&(i, m)| (at(i), at(i), 2.0 * m));
+        // (Above the diagonal `i < j`: the lower entry is `(j, i)`.)
+        let off = nz
+            .off_diagonal
+            .iter()
+            .map(move |&(i, j, m)| (at(j), at(i), m));
+        diagonal.chain(off)
+    }
+
     /// `hess[offset.., offset..] += scale * 2 M`.
     pub fn add_hessian(&self, scale: f64, hess: &mut impl SymmetricSink) {
         let nz = self.nonzeros();

@@ -23,6 +23,7 @@
 //! stays short and the Newton-KKT system banded. No method the solver calls per iteration
 //! allocates.
 
+use super::curvature::CurvaturePlan;
 use super::{Markers, ReconstructionProblem};
 use crate::measurements::Measurements;
 use crate::solver::{Chain, Hessian, Problem, RowWindows, SymmetricBand, SymmetricSink};
@@ -67,14 +68,26 @@ pub(crate) struct LiftedProblem {
     /// Index in `y` of each link's first position coordinate.
     positions: Vec<usize>,
     n: usize,
+    /// The lengths' and the links' curvature, by plan: a segment's length and its link's
+    /// coordinates share a window.
+    curvature: CurvaturePlan,
+    /// Where each entry of the inner problem's constant objective Hessian goes in the band
+    /// of `y` (by storage index; [`OUTSIDE`] past its matrix).
+    constant_targets: Vec<usize>,
     scratch: RefCell<Scratch>,
 }
+
+/// A storage slot of a band past the end of its matrix.
+const OUTSIDE: usize = usize::MAX;
 
 impl LiftedProblem {
     /// Lifts the active markers of `problem` ([`Self::into_inner`] gives it back).
     pub fn new(mut problem: ReconstructionProblem) -> Self {
         let layout = problem.layout;
         let markers = std::mem::replace(&mut problem.markers, Markers::empty(layout));
+        // (Without its markers the problem's band is narrower: its constant Hessian is sized
+        // anew, and made at the first model.)
+        problem.size_constant_hessian();
         let block = layout.mode.block_size();
         let nx = layout.num_variables();
         let mut to_y = Vec::with_capacity(nx);
@@ -103,20 +116,50 @@ impl LiftedProblem {
             step: vec![0.0; nx],
             retracted: vec![0.0; nx],
         });
-        Self {
+        let mut lifted = Self {
             inner: problem,
             markers,
             to_y,
             positions,
             n: y,
+            curvature: CurvaturePlan::default(),
+            constant_targets: Vec::new(),
             scratch,
-        }
+        };
+        // The multipliers are the inner problem's, then the links' (`axes` per link).
+        let inner = lifted.inner.constraints.iter().zip(0..);
+        let first_link = lifted.inner.num_constraints();
+        let axes = lifted.markers.axes;
+        let links = lifted
+            .markers
+            .links
+            .iter()
+            .enumerate()
+            .flat_map(|(l, (_, forms))| forms[..axes].iter().zip(first_link + axes * l..));
+        let band = lifted.hessian_pattern().band;
+        lifted.curvature = CurvaturePlan::new(inner.chain(links), &lifted.to_y, &band);
+        // The constant Hessian's band stores column `j` from `(j, j)` on, in `bx + 1` slots
+        // (`bx` at most `nx - 1`, as `SymmetricBand` keeps it).
+        let bx = lifted.inner.hessian_bandwidth().min(nx - 1);
+        let to_y = &lifted.to_y;
+        lifted.constant_targets = (0..nx)
+            .flat_map(|j| (j..=j + bx).map(move |i| (i, j)))
+            .map(|(i, j)| {
+                if i < nx {
+                    band.storage_index(to_y[i], to_y[j])
+                } else {
+                    OUTSIDE
+                }
+            })
+            .collect();
+        lifted
     }
 
     /// The problem in coefficient space, markers back in its objective.
     pub fn into_inner(self) -> ReconstructionProblem {
         let mut problem = self.inner;
         problem.markers = self.markers;
+        problem.size_constant_hessian();
         problem
     }
 
@@ -312,14 +355,22 @@ impl Problem for LiftedProblem {
         let s = &mut *self.scratch.borrow_mut();
         self.coefficients(y, &mut s.x);
         hessian.clear();
-        let (inner, links) = multipliers.split_at(self.inner.num_constraints());
-        let mut sink = Mapped {
-            band: &mut hessian.band,
-            to_y: &self.to_y,
-        };
-        self.inner
-            .add_local_lagrangian_hessian(&s.x, inner, &mut sink);
-        self.markers.add_link_curvature(links, &mut sink);
+        if let Some(constant) = self.inner.constant_objective_hessian(&s.x) {
+            let band = hessian.band.values_mut();
+            debug_assert_eq!(constant.values().len(), self.constant_targets.len());
+            for (&v, &target) in constant.values().iter().zip(&self.constant_targets) {
+                if target != OUTSIDE {
+                    band[target] += v;
+                }
+            }
+        } else {
+            let mut sink = Mapped {
+                band: &mut hessian.band,
+                to_y: &self.to_y,
+            };
+            self.inner.add_local_objective_terms(&s.x, &mut sink, true);
+        }
+        self.curvature.add_to(multipliers, &mut hessian.band);
         let axes = self.markers.axes;
         for &at in &self.positions {
             for a in at..at + axes {
@@ -461,7 +512,16 @@ mod tests {
             sigma_position_mm: 20.0,
             ..NoiseModel::default()
         };
-        let lifted = LiftedProblem::new(problem(&m, &noise));
+        // The coefficient problem's first model sums its constant Hessian in a band as wide
+        // as its markers' links: lifted, that band is made anew, narrower.
+        let coefficients = problem(&m, &noise);
+        let x: Vec<f64> = (0..coefficients.num_variables())
+            .map(|i| (i as f64 * 0.4).cos())
+            .collect();
+        let mut hessian = coefficients.hessian_pattern();
+        let lambda = vec![0.5; coefficients.num_constraints()];
+        coefficients.lagrangian_hessian(&x, &lambda, &mut hessian);
+        let lifted = LiftedProblem::new(coefficients);
         assert_eq!(lifted.num_links(), 3);
         let y: Vec<f64> = (0..lifted.num_variables())
             .map(|i| (i as f64 * 0.7).sin())

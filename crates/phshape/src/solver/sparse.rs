@@ -382,7 +382,13 @@ impl SymmetricBand {
         self.index(i, j)
     }
 
-    /// The stored entries (see [`Self::storage_index`]).
+    /// The stored entries (see [`Self::storage_index`]): column `j` from `(j, j)` on,
+    /// `bandwidth + 1` slots per column (past the matrix's end, zeros).
+    pub(crate) fn values(&self) -> &[f64] {
+        &self.data
+    }
+
+    /// The stored entries, to change (see [`Self::values`]).
     pub(crate) fn values_mut(&mut self) -> &mut [f64] {
         &mut self.data
     }
