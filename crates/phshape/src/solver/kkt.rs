@@ -471,6 +471,16 @@ pub(super) struct LiftedKkt {
 /// Position of an eliminated unknown: none.
 const ELIMINATED: usize = usize::MAX;
 
+/// How many columns past the middle of its window a row that touches an eliminated unknown
+/// is placed (still after the first half, so that its pivot is not zero). The lifted
+/// markers' rows (a segment's length and its link's coordinates, coupled to the next
+/// segment's through the eliminated positions) otherwise split their window's middle
+/// coefficient pair: two columns later they follow it, and the factor's profile shrinks.
+/// A tracked frame's instructions: N = 100 vision 27.76 -> 26.42 M, N = 12 fusion with a
+/// marker occluded -2.5 %; delays of 1.5 to 3 columns give the same order, 1 column and 5
+/// cost more (`docs/performance.md`, stop 23).
+const ROW_DELAY: usize = 2;
+
 /// Where one value of a row's window goes in the assembled system ([`LiftedKkt`]'s plans).
 #[derive(Clone, Copy, Debug)]
 enum RowTarget {
@@ -567,10 +577,18 @@ impl LiftedKkt {
             }
             self.kept_above[j] = above;
         }
-        // Keys are doubled column positions: an unknown sits at the middle of its window.
-        let middle = |(start, w): (usize, &[f64])| 2 * start + w.len().max(1) - 1;
-        self.placement.clear();
+        // Keys are doubled column positions: a row sits at the middle of its window, and a
+        // row through an eliminated unknown two columns later (`ROW_DELAY`).
         let eliminated = &self.eliminated;
+        let middle = |(start, w): (usize, &[f64])| {
+            let delay = if eliminated[start..start + w.len()].contains(&true) {
+                2 * ROW_DELAY
+            } else {
+                0
+            };
+            2 * start + w.len().max(1) - 1 + delay
+        };
+        self.placement.clear();
         self.placement.extend(
             (0..n)
                 .filter(|&j| !eliminated[j])

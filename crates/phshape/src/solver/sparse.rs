@@ -106,6 +106,7 @@ impl RowWindows {
     }
 
     /// First column and values of row `row`.
+    #[inline]
     pub fn window(&self, row: usize) -> (usize, &[f64]) {
         let o = self.offsets[row];
         (self.starts[row], &self.values[o..o + self.lens[row]])
