@@ -421,6 +421,10 @@ pub(super) struct LiftedKkt {
     /// (`d` = orbit - local row), solved by the Sherman-Morrison-Woodbury formula from two
     /// extra solves `Z = K^{-1} [e_q, d]` and the 2 x 2 capacitance matrix.
     woodbury: bool,
+    /// The factorization brings the whole orbit through the Woodbury correction, not made
+    /// yet: it is made at the first solve that needs the orbit's gauge
+    /// ([`Self::solve_with_rows`]), and [`Self::solve_with_local_gauge`] does without it.
+    correction_pending: bool,
     /// Whether factorizations bring a whole-orbit gauge row (chooses the dense storage of
     /// small systems).
     orbit_expected: bool,
@@ -789,6 +793,7 @@ impl LiftedKkt {
     /// `orbit` (length `n`) in its place. `false` if singular.
     pub fn factor(&mut self, w: &Hessian, a: &RowWindows, orbit: Option<&[f64]>) -> bool {
         self.woodbury = false;
+        self.correction_pending = false;
         let n = w.dim();
         if let Some(orbit) = orbit {
             // `delta` = orbit - local row: the change from the factored system to the wanted one.
@@ -821,8 +826,17 @@ impl LiftedKkt {
         if orbit.is_none() || direct {
             return true;
         }
-        let size = self.position.len();
-        let q = n + a.nrows() - 1;
+        self.correction_pending = true;
+        true
+    }
+
+    /// Makes the Woodbury correction of the factored (local) system for the whole orbit
+    /// (`delta`, kept by [`Self::factor`]): the solves `Z = K^{-1} [e_q, d]` and the
+    /// capacitance matrix's inverse. `false` if the corrected system is singular.
+    fn correct_for_orbit(&mut self) -> bool {
+        self.correction_pending = false;
+        let n = self.delta.len();
+        let (size, q) = (self.position.len(), n + self.num_rows - 1);
         let mut z = std::mem::take(&mut self.z);
         for (k, zk) in z.iter_mut().enumerate() {
             zk.clear();
@@ -1059,9 +1073,29 @@ impl LiftedKkt {
     /// on the leading rows of `A` (the rest, and the chain rows, zero), so that `A t = rows`
     /// there; `false` if the last factorization failed or the solution is not finite.
     pub fn solve_with_rows(&mut self, rhs: &[f64], rows: &[f64], t: &mut [f64]) -> bool {
-        if !self.ok {
+        if !self.ok || (self.correction_pending && !self.correct_for_orbit()) {
             return false;
         }
+        self.solve_factored(rhs, rows, t)
+    }
+
+    /// [`Self::solve_with_rows`] with the factored system's local gauge row in place of the
+    /// whole orbit when the orbit's correction is not made yet (the step then differs from
+    /// the orbit's by a move along the gauge: a full Newton step from a settled iterate, see
+    /// `solver/trust_region.rs`), saving its two solves. [`Self::minimizes_on_null_space`]
+    /// then reads the local system's inertia.
+    pub fn solve_with_local_gauge(&mut self, rhs: &[f64], rows: &[f64], t: &mut [f64]) -> bool {
+        self.ok && self.solve_factored(rhs, rows, t)
+    }
+
+    /// Whether the last factorization's orbit correction is not made (yet): a
+    /// [`Self::solve_with_local_gauge`] since solved the local system.
+    pub fn orbit_deferred(&self) -> bool {
+        self.correction_pending
+    }
+
+    /// The solution with the system as factored and corrected so far.
+    fn solve_factored(&mut self, rhs: &[f64], rows: &[f64], t: &mut [f64]) -> bool {
         let n = rhs.len();
         let mut full = std::mem::take(&mut self.full);
         full.clear();
@@ -1332,9 +1366,33 @@ mod tests {
         let expected = dense_newton_step(&w.to_dense(), &dense_a, &rhs);
         let mut lifted = LiftedKkt::default();
         assert!(lifted.factor(&w, &a, Some(&orbit)));
-        assert_eq!(lifted.woodbury, blocks > 6, "blocks {blocks}");
+        // Banded: the local row factored, the orbit's correction made at the first solve
+        // that asks for it. A solve with the local gauge first gives the local system's
+        // step (orthogonal to the local row, not to the orbit), then the orbit's.
+        assert_eq!(lifted.correction_pending, blocks > 6, "blocks {blocks}");
         let mut t = vec![0.0; n];
+        assert!(lifted.solve_with_local_gauge(&rhs, &[], &mut t));
+        let local = dense_newton_step(&w.to_dense(), &a.to_dense(), &rhs);
+        let error =
+            (DVector::from_vec(t.clone()) - if blocks > 6 { &local } else { &expected }).amax();
+        assert!(
+            error < 1e-9 * local.amax().max(1.0),
+            "blocks {blocks}: {error}"
+        );
+        if blocks > 6 {
+            let (start, row) = a.window(r - 1);
+            let along_local = dot(row, &t[start..start + row.len()]);
+            assert!(
+                along_local.abs() < 1e-9,
+                "the local step meets the local row"
+            );
+            assert!(
+                dot(&orbit, &t).abs() > 1e-6,
+                "a local step off the orbit's gauge"
+            );
+        }
         assert!(lifted.solve(&rhs, &mut t));
+        assert_eq!(lifted.woodbury, blocks > 6, "blocks {blocks}");
         let error = (DVector::from_vec(t.clone()) - &expected).amax();
         assert!(
             error < 1e-9 * expected.amax().max(1.0),

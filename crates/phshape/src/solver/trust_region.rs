@@ -109,6 +109,18 @@ const CHORD_PREDICTION: f64 = 3.0;
 const CHORD_MARGIN: f64 = 0.1;
 /// The largest ratio of the two Newton constants that counts as agreement.
 const CHORD_CONSISTENCY: f64 = 3.0;
+/// A full Newton step accepted with a ratio above [`SETTLED_RATIO`] and shorter than this
+/// share of the radius it was taken in leaves the iterate *settled*: the model follows the
+/// problem as far as the steps go, and the radius does not bind. The next full-space step
+/// then keeps the KKT system's local gauge row instead of the whole orbit
+/// ([`LiftedKkt::solve_with_local_gauge`]), sparing the orbit's Woodbury correction (two of
+/// each factorization's three solves): the two steps differ by a move along the gauge,
+/// which changes no shape, and the orbit's use, keeping long steps from drifting along it,
+/// is past. Tracked N = 100 vision frames: 26.4 -> 24.7 M instructions, the same
+/// iterations (`docs/performance.md`, stop 23).
+const SETTLED_STEP: f64 = 0.1;
+/// See [`SETTLED_STEP`].
+const SETTLED_RATIO: f64 = 0.9;
 
 /// Vectors of one length, for the steps.
 #[derive(Debug)]
@@ -175,6 +187,8 @@ pub struct SolverWorkspace {
     /// `vectors.product` then holds `W t`, or, after a full-space step, `step_curvature`
     /// its `t^T W t`.
     newton_full: bool,
+    /// Whether the last accepted step left the iterate settled ([`SETTLED_STEP`]).
+    gauge_settled: bool,
     /// `t^T W t` of the last full-space step ([`full_newton_step`]).
     step_curvature: f64,
     /// The trust radius of the last solve's final iteration (0 before any solve).
@@ -251,6 +265,7 @@ impl SolverWorkspace {
             fast_steps: false,
             short_shifted: 0,
             newton_full: false,
+            gauge_settled: false,
             step_curvature: 0.0,
             last_radius: 0.0,
             trial_x: vec![0.0; n],
@@ -552,12 +567,14 @@ fn full_newton_step(ws: &mut SolverWorkspace, radius: f64, chord_tolerance: Opti
     for (r, c) in ws.constraint_scratch.iter_mut().zip(&ws.constraints) {
         *r = -c;
     }
-    if !ws
-        .kkt
-        .solve_with_rows(&vec.residual, &ws.constraint_scratch, &mut vec.t)
-        || !ws.kkt.minimizes_on_null_space()
-        || norm(&vec.t) > radius
-    {
+    let solved = if ws.gauge_settled {
+        ws.kkt
+            .solve_with_local_gauge(&vec.residual, &ws.constraint_scratch, &mut vec.t)
+    } else {
+        ws.kkt
+            .solve_with_rows(&vec.residual, &ws.constraint_scratch, &mut vec.t)
+    };
+    if !solved || !ws.kkt.minimizes_on_null_space() || norm(&vec.t) > radius {
         return false;
     }
     if let Some(tolerance) = chord_tolerance {
@@ -574,6 +591,18 @@ fn full_newton_step(ws: &mut SolverWorkspace, radius: f64, chord_tolerance: Opti
     vec.v.fill(0.0);
     // `rhs . t - y . rows` ([`LiftedKkt::rows_work`]): no product with `W`.
     ws.step_curvature = -dot(base, &vec.t) - ws.kkt.rows_work();
+    if let (Some(orbit), true) = (&ws.orbit, ws.gauge_settled && ws.kkt.orbit_deferred()) {
+        // The local gauge's step less its move along the orbit `o`, so that the steps (and
+        // the Newton constants the chords are decided by) stay those of the orbit's gauge.
+        // The linearized constraints and the slope are invariant along `o` (`A o = 0`,
+        // `grad f . o = 0`); the curvature kept is the local step's, which leaves out
+        // `2 alpha (o . l) mu - alpha^2 o^T W o` (`alpha` the move, `mu` the gauge row's
+        // multiplier, both vanishing at a solution).
+        let along = dot(orbit, &vec.t) / dot(orbit, orbit).max(f64::MIN_POSITIVE);
+        for (t, o) in vec.t.iter_mut().zip(orbit) {
+            *t -= along * o;
+        }
+    }
     ws.newton_full = true;
     true
 }
@@ -803,6 +832,7 @@ pub fn solve<P: Problem>(
     let ws = workspace;
     ws.x.copy_from_slice(x0);
     ws.history.clear();
+    ws.gauge_settled = false;
     ws.short_shifted = 0;
     ws.fast_steps = problem.shifted_newton();
     ws.multipliers.fill(0.0);
@@ -1188,6 +1218,11 @@ pub fn solve<P: Problem>(
         } else if accepted || chord {
             newton_steps = [f64::INFINITY; 2];
         }
+        ws.gauge_settled = accepted
+            && ws.newton_full
+            && !corrected
+            && ratio > SETTLED_RATIO
+            && step_norm < SETTLED_STEP * radius_before_step;
         chord = false;
         if accepted {
             try_full = ws.newton_full && options.full_space_steps;
