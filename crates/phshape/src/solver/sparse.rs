@@ -928,31 +928,84 @@ impl BandLu {
         if b + 1 == n {
             return self.factor_symmetric_square();
         }
-        // Right-looking: column j's outer product `u u^T / d` leaves the trailing columns it
-        // reaches (within its extent, grown by the fill), then `L_.j = u / d`.
-        for j in 0..n {
-            let len = self.extent[j] - j;
+        // Right-looking, two pivot columns at a time: column j's outer product `u u^T / d`
+        // first reaches column j + 1, whose pivot is then final; each later column takes
+        // both outer products in one pass, `(t - s_0 u_0) - s_1 u_1`, within the extents
+        // (grown by the fill): the same roundings as one column at a time, for half the
+        // passes over the trailing columns. Then `L_.j = u / d`.
+        let mut j = 0;
+        while j < n {
+            let len0 = self.extent[j] - j;
             let (head, tail) = self.ldl.split_at_mut((j + 1) * stride);
-            let column = &mut head[j * stride..=j * stride + len];
-            if !acceptable_pivot(column) {
+            let first = &mut head[j * stride..=j * stride + len0];
+            if !acceptable_pivot(first) {
                 return self.factor();
             }
-            let inverse = 1.0 / column[0];
-            for c in 1..=len {
-                let uc = column[c];
-                if uc == 0.0 {
-                    continue;
-                }
-                let s = uc * inverse;
-                self.extent[j + c] = self.extent[j + c].max(j + len);
-                let target = &mut tail[(c - 1) * stride..(c - 1) * stride + len - c + 1];
-                for (t, &u) in target.iter_mut().zip(&column[c..]) {
+            let inverse0 = 1.0 / first[0];
+            if len0 == 0 {
+                j += 1;
+                continue;
+            }
+            // Column j + 1 (offset 1 of column j), rows j + 1 ..= j + len0.
+            let (second, rest) = tail.split_at_mut(stride);
+            if first[1] != 0.0 {
+                let s = first[1] * inverse0;
+                self.extent[j + 1] = self.extent[j + 1].max(j + len0);
+                for (t, &u) in second[..len0].iter_mut().zip(&first[1..]) {
                     *t -= s * u;
                 }
             }
-            for v in &mut column[1..] {
-                *v *= inverse;
+            let len1 = self.extent[j + 1] - (j + 1);
+            let second = &mut second[..=len1];
+            if !acceptable_pivot(second) {
+                return self.factor();
             }
+            let inverse1 = 1.0 / second[0];
+            // Columns j + c, c >= 2: rows j + c ..= j + len0 from column j (offsets c ..),
+            // rows j + c ..= j + 1 + len1 from column j + 1 (offsets c - 1 ..).
+            for c in 2..=len0.max(len1 + 1) {
+                let u0 = if c <= len0 { first[c] } else { 0.0 };
+                let u1 = if c <= len1 + 1 { second[c - 1] } else { 0.0 };
+                let target = &mut rest[(c - 2) * stride..(c - 1) * stride];
+                let extent = &mut self.extent[j + c];
+                match (u0 != 0.0, u1 != 0.0) {
+                    (false, false) => {}
+                    (true, false) => {
+                        *extent = (*extent).max(j + len0);
+                        let s = u0 * inverse0;
+                        for (t, &u) in target.iter_mut().zip(&first[c..]) {
+                            *t -= s * u;
+                        }
+                    }
+                    (false, true) => {
+                        *extent = (*extent).max(j + 1 + len1);
+                        let s = u1 * inverse1;
+                        for (t, &u) in target.iter_mut().zip(&second[c - 1..]) {
+                            *t -= s * u;
+                        }
+                    }
+                    (true, true) => {
+                        *extent = (*extent).max(j + len0).max(j + 1 + len1);
+                        let (s0, s1) = (u0 * inverse0, u1 * inverse1);
+                        let (v0, v1) = (&first[c..], &second[c - 1..]);
+                        let common = v0.len().min(v1.len());
+                        subtract_two_products(&mut target[..common], (s0, v0), (s1, v1));
+                        for (t, &u) in target[common..].iter_mut().zip(&v0[common..]) {
+                            *t -= s0 * u;
+                        }
+                        for (t, &u) in target[common..].iter_mut().zip(&v1[common..]) {
+                            *t -= s1 * u;
+                        }
+                    }
+                }
+            }
+            for v in &mut first[1..] {
+                *v *= inverse0;
+            }
+            for v in &mut second[1..] {
+                *v *= inverse1;
+            }
+            j += 2;
         }
         self.symmetric = true;
         self.checked = false;
