@@ -662,11 +662,20 @@ const SYMMETRIC_RESIDUAL: f64 = 1e-11;
 impl BandLu {
     /// Resets to the zero `n x n` matrix with bands `kl`, `ku` (reusing the buffers).
     pub fn reset(&mut self, n: usize, kl: usize, ku: usize) {
+        let old_shape = (self.n, self.kl, self.ku);
         self.n = n;
         self.kl = kl.min(n.saturating_sub(1));
         self.ku = ku.min(n.saturating_sub(1));
         let width = self.width();
-        if self.data.len() == n * width {
+        let same_shape = old_shape == (n, self.kl, self.ku) && self.data.len() == n * width;
+        if same_shape && self.symmetric && self.spans.len() == n {
+            // The last factorization was the symmetric one of a band: `data` still holds
+            // that matrix, whose nonzeros lie within each row's span.
+            for (i, &(first, last)) in self.spans.iter().enumerate() {
+                let start = i * width + (first + self.kl - i);
+                self.data[start..=start + (last - first)].fill(0.0);
+            }
+        } else if same_shape {
             // Only the band of the matrix: the room for pivoting's fill is cleared by the LU
             // ([`Self::factor`]), which the symmetric factorization of the solver's KKT
             // systems mostly spares (the room is a third of the storage at N = 100).
@@ -1493,6 +1502,44 @@ mod tests {
         assert!(square.symmetric);
         for (v, e) in x.iter().zip([1.0, 1.0, 1.0]) {
             assert!((v - e).abs() < 1e-14, "{x:?}");
+        }
+    }
+
+    /// A reset after a symmetric band factorization clears only the rows' spans of the last
+    /// matrix (`BandLu::reset`): a narrower matrix assembled next in the same storage is
+    /// solved as itself, with no entry of the last one left over.
+    #[test]
+    fn a_reset_clears_the_last_symmetric_matrix() {
+        let (n, b) = (30, 4);
+        let mut r = rng(41);
+        let mut lu = BandLu::default();
+        lu.reserve(n, b, b);
+        for width in [b, 1] {
+            lu.reset(n, b, b);
+            let mut dense = DMatrix::zeros(n, n);
+            for i in 0..n {
+                for j in i.saturating_sub(width)..=i {
+                    let v = if i == j {
+                        (if i % 2 == 0 { 1.0 } else { -1.0 }) * (10.0 + r.gen_range(0.0..1.0))
+                    } else {
+                        r.gen_range(-1.0..1.0)
+                    };
+                    lu.add(i, j, v);
+                    dense[(i, j)] = v;
+                    if i != j {
+                        lu.add(j, i, v);
+                        dense[(j, i)] = v;
+                    }
+                }
+            }
+            assert!(lu.factor_symmetric(&[]) && lu.symmetric, "width {width}");
+            let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin() + 1.0).collect();
+            let mut x = rhs.clone();
+            lu.solve_in_place(&mut x);
+            let expected = dense.clone().lu().solve(&DVector::from_vec(rhs)).unwrap();
+            let error = (DVector::from_vec(x) - &expected).amax();
+            assert!(error < 1e-12 * expected.amax(), "width {width}: {error}");
+            assert!(lu.symmetric, "width {width}: fell back");
         }
     }
 
