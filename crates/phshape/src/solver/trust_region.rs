@@ -596,8 +596,8 @@ fn full_newton_step(ws: &mut SolverWorkspace, radius: f64, chord_tolerance: Opti
         // the Newton constants the chords are decided by) stay those of the orbit's gauge.
         // The linearized constraints and the slope are invariant along `o` (`A o = 0`,
         // `grad f . o = 0`); the curvature kept is the local step's, which leaves out
-        // `2 alpha (o . l) mu - alpha^2 o^T W o` (`alpha` the move, `mu` the gauge row's
-        // multiplier, both vanishing at a solution).
+        // `2 alpha (o . l) mu + alpha^2 o^T W o` (`alpha` the move, `l` the local row, `mu`
+        // its multiplier): second order near a solution, where `mu` vanishes.
         let along = dot(orbit, &vec.t) / dot(orbit, orbit).max(f64::MIN_POSITIVE);
         for (t, o) in vec.t.iter_mut().zip(orbit) {
             *t -= along * o;
