@@ -16,7 +16,6 @@
 
 use crate::quadratic::LocalQuadratic;
 use crate::solver::SymmetricBand;
-use std::collections::BTreeMap;
 
 /// Forms per group: a segment's length and its link's three coordinates.
 const GROUP: usize = 4;
@@ -40,7 +39,10 @@ const NO_SCALE: usize = usize::MAX;
 
 impl CurvaturePlan {
     /// The plan for `terms` (each a form and the index of its scale), the forms' indices
-    /// `i` going to `to_band[i]` in bands shaped as `band`.
+    /// `i` going to `to_band[i]` (increasing) in bands shaped as `band`.
+    ///
+    /// Made with every problem, so kept cheap: the forms are sorted by window, and a
+    /// group's union of nonzeros is summed in a table of its window's entries.
     ///
     /// # Panics
     /// If an entry falls outside `band`.
@@ -49,40 +51,50 @@ impl CurvaturePlan {
         to_band: &[usize],
         band: &SymmetricBand,
     ) -> Self {
-        // Forms by window, in the order given within a window.
-        let mut windows: BTreeMap<(usize, usize), Vec<(&LocalQuadratic, usize)>> = BTreeMap::new();
-        for (form, scale) in terms {
-            windows
-                .entry((form.offset(), form.len()))
-                .or_default()
-                .push((form, scale));
-        }
+        // Forms by window, in the order given within a window (a stable sort).
+        let mut terms: Vec<(&LocalQuadratic, usize)> = terms.into_iter().collect();
+        terms.sort_by_key(|(form, _)| (form.offset(), form.len()));
         let mut plan = Self {
             shape: (band.dim(), band.bandwidth()),
             ..Self::default()
         };
-        for forms in windows.values() {
+        // A group's sums on its window's entries `(i, j)`, `i >= j`, at `j * len + i`.
+        let mut sums: Vec<Option<[f64; GROUP]>> = Vec::new();
+        let same_window = |a: &(&LocalQuadratic, usize), b: &(&LocalQuadratic, usize)| {
+            (a.0.offset(), a.0.len()) == (b.0.offset(), b.0.len())
+        };
+        for forms in terms.chunk_by(same_window) {
+            let (offset, len) = (forms[0].0.offset(), forms[0].0.len());
+            let map = &to_band[offset..offset + len];
+            debug_assert!(map.windows(2).all(|w| w[0] < w[1]), "a decreasing map");
+            if sums.len() < len * len {
+                sums.resize(len * len, None);
+            }
             for group in forms.chunks(GROUP) {
                 let mut scales = [NO_SCALE; GROUP];
-                // The union of the group's nonzeros, by (column, row) of the band.
-                let mut entries: BTreeMap<(usize, usize), [f64; GROUP]> = BTreeMap::new();
                 for (slot, &(form, scale)) in group.iter().enumerate() {
                     scales[slot] = scale;
                     for (i, j, value) in form.hessian_entries() {
-                        let (bi, bj) = (to_band[i], to_band[j]);
-                        let (bi, bj) = (bi.max(bj), bi.min(bj));
-                        entries.entry((bj, bi)).or_insert([0.0; GROUP])[slot] += value;
+                        let sum = &mut sums[(j - offset) * len + (i - offset)];
+                        sum.get_or_insert([0.0; GROUP])[slot] += value;
                     }
                 }
                 plan.scales.push(scales);
                 plan.group_starts.push(plan.targets.len());
-                for (&(bj, bi), &values) in &entries {
-                    assert!(
-                        bi - bj <= band.bandwidth() && bi < band.dim(),
-                        "curvature entry ({bi}, {bj}) outside the band"
-                    );
-                    plan.targets.push(band.storage_index(bi, bj));
-                    plan.coefficients.push(values);
+                // By band column, then row: the order of the storage (the table left empty).
+                for j in 0..len {
+                    for i in j..len {
+                        let Some(values) = sums[j * len + i].take() else {
+                            continue;
+                        };
+                        let (bi, bj) = (map[i], map[j]);
+                        assert!(
+                            bi - bj <= band.bandwidth() && bi < band.dim(),
+                            "curvature entry ({bi}, {bj}) outside the band"
+                        );
+                        plan.targets.push(band.storage_index(bi, bj));
+                        plan.coefficients.push(values);
+                    }
                 }
             }
         }
