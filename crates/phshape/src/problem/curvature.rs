@@ -41,7 +41,7 @@ impl CurvaturePlan {
     /// The plan for `terms` (each a form and the index of its scale), the forms' indices
     /// `i` going to `to_band[i]` (increasing) in bands shaped as `band`.
     ///
-    /// Made with every problem, so kept cheap: the forms are sorted by window, and a
+    /// Made with every lifted problem, so kept cheap: the forms are sorted by window, and a
     /// group's union of nonzeros is summed in a table of its window's entries.
     ///
     /// # Panics
