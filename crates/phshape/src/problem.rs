@@ -924,20 +924,8 @@ impl ReconstructionProblem {
         sink: &mut impl SymmetricSink,
         curvature: bool,
     ) {
-        // (Affine residual forms have no curvature term: `curvature` changes nothing then.)
-        if let Some(band) = self.constant_objective_hessian(x) {
-            sink.add_band(&band);
-        } else {
-            self.add_local_objective_terms(x, sink, curvature);
-        }
-    }
-
-    /// The local objective Hessian when it does not depend on `x` ([`ConstantHessian`]),
-    /// summed at the first call after the data or the active sensors changed; `None` when
-    /// it depends on `x`. Its band is `num_variables() x hessian_bandwidth()`.
-    fn constant_objective_hessian(&self, x: &[f64]) -> Option<std::cell::Ref<'_, SymmetricBand>> {
-        if !self.constant_hessian.borrow().valid {
-            let mut cache = self.constant_hessian.borrow_mut();
+        let mut cache = self.constant_hessian.borrow_mut();
+        if !cache.valid {
             cache.valid = true;
             cache.constant = self.elastic.is_empty()
                 && self
@@ -951,10 +939,14 @@ impl ReconstructionProblem {
                 self.add_local_objective_terms(x, &mut cache.band, false);
             }
         }
-        std::cell::Ref::filter_map(self.constant_hessian.borrow(), |c| {
-            c.constant.then_some(&c.band)
-        })
-        .ok()
+        // (Affine residual forms have no curvature term: `curvature` changes nothing then.)
+        // The band is `num_variables() x hessian_bandwidth()` (a sink that maps it, as the
+        // lifted problem's, relies on that).
+        if cache.constant {
+            sink.add_band(&cache.band);
+        } else {
+            self.add_local_objective_terms(x, sink, curvature);
+        }
     }
 
     /// Sizes [`ConstantHessian`]'s band for this problem (its constructors' last step).
@@ -981,8 +973,8 @@ impl ReconstructionProblem {
         }
     }
 
-    /// The Hessian of the Lagrangian without the markers' terms into `sink` (for a problem
-    /// whose markers are lifted out: [`LiftedProblem`]).
+    /// The Hessian of the Lagrangian without the markers' terms into `sink` (the lifted
+    /// problem adds the constraints' curvature by its own plan, with its links').
     fn add_local_lagrangian_hessian(
         &self,
         x: &[f64],

@@ -45,6 +45,9 @@ struct Scratch {
 struct Mapped<'a> {
     band: &'a mut SymmetricBand,
     to_y: &'a [usize],
+    /// Where each stored entry of a band shaped as the inner problem's goes
+    /// ([`LiftedProblem::constant_targets`]).
+    band_targets: &'a [usize],
 }
 
 impl SymmetricSink for Mapped<'_> {
@@ -54,6 +57,24 @@ impl SymmetricSink for Mapped<'_> {
 
     fn add_pair(&mut self, i: usize, j: usize, value: f64) {
         self.band.add_pair(self.to_y[i], self.to_y[j], value);
+    }
+
+    /// The inner problem's constant objective Hessian, by stored index.
+    ///
+    /// # Panics
+    /// If `band` is not shaped as the inner problem's.
+    fn add_band(&mut self, band: &SymmetricBand) {
+        assert_eq!(
+            band.values().len(),
+            self.band_targets.len(),
+            "a band of another shape"
+        );
+        let out = self.band.values_mut();
+        for (&v, &target) in band.values().iter().zip(self.band_targets) {
+            if target != OUTSIDE {
+                out[target] += v;
+            }
+        }
     }
 }
 
@@ -355,21 +376,13 @@ impl Problem for LiftedProblem {
         let s = &mut *self.scratch.borrow_mut();
         self.coefficients(y, &mut s.x);
         hessian.clear();
-        if let Some(constant) = self.inner.constant_objective_hessian(&s.x) {
-            let band = hessian.band.values_mut();
-            debug_assert_eq!(constant.values().len(), self.constant_targets.len());
-            for (&v, &target) in constant.values().iter().zip(&self.constant_targets) {
-                if target != OUTSIDE {
-                    band[target] += v;
-                }
-            }
-        } else {
-            let mut sink = Mapped {
-                band: &mut hessian.band,
-                to_y: &self.to_y,
-            };
-            self.inner.add_local_objective_terms(&s.x, &mut sink, true);
-        }
+        let mut sink = Mapped {
+            band: &mut hessian.band,
+            to_y: &self.to_y,
+            band_targets: &self.constant_targets,
+        };
+        self.inner
+            .add_local_objective_hessian(&s.x, &mut sink, true);
         self.curvature.add_to(multipliers, &mut hessian.band);
         let axes = self.markers.axes;
         for &at in &self.positions {
@@ -451,6 +464,7 @@ impl Problem for LiftedProblem {
         let mut sink = Mapped {
             band: &mut hessian.band,
             to_y: &self.to_y,
+            band_targets: &self.constant_targets,
         };
         self.inner
             .add_retraction_curvature_to(&s.x, &s.step, &mut sink);
