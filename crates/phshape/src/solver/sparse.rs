@@ -946,8 +946,9 @@ impl BandLu {
         while j < n {
             let len0 = self.extent[j] - j;
             let (head, tail) = self.ldl.split_at_mut((j + 1) * stride);
-            let first = &mut head[j * stride..=j * stride + len0];
-            if !acceptable_pivot(first) {
+            // Column j's whole slot, rows j ..= j + b (zero past its extent).
+            let first = &mut head[j * stride..];
+            if !acceptable_pivot(&first[..=len0]) {
                 return self.factor();
             }
             let inverse0 = 1.0 / first[0];
@@ -965,53 +966,46 @@ impl BandLu {
                 }
             }
             let len1 = self.extent[j + 1] - (j + 1);
-            let second = &mut second[..=len1];
-            if !acceptable_pivot(second) {
+            if !acceptable_pivot(&second[..=len1]) {
                 return self.factor();
             }
             let inverse1 = 1.0 / second[0];
             // Columns j + c, c >= 2: rows j + c ..= j + len0 from column j (offsets c ..),
-            // rows j + c ..= j + 1 + len1 from column j + 1 (offsets c - 1 ..).
+            // rows j + c ..= j + 1 + len1 from column j + 1 (offsets c - 1 ..). Both products
+            // go over the rows either reaches, in one pass: past its extent a column holds
+            // zeros, and `t - 0 u` is `t` (the same values as each column over its own rows,
+            // without a case for each overlap).
             for c in 2..=len0.max(len1 + 1) {
                 let u0 = if c <= len0 { first[c] } else { 0.0 };
                 let u1 = if c <= len1 + 1 { second[c - 1] } else { 0.0 };
-                let target = &mut rest[(c - 2) * stride..(c - 1) * stride];
+                let reach = match (u0 != 0.0, u1 != 0.0) {
+                    (false, false) => continue,
+                    (true, false) => len0,
+                    (false, true) => len1 + 1,
+                    (true, true) => len0.max(len1 + 1),
+                };
                 let extent = &mut self.extent[j + c];
-                match (u0 != 0.0, u1 != 0.0) {
-                    (false, false) => {}
-                    (true, false) => {
-                        *extent = (*extent).max(j + len0);
-                        let s = u0 * inverse0;
-                        for (t, &u) in target.iter_mut().zip(&first[c..]) {
-                            *t -= s * u;
-                        }
-                    }
-                    (false, true) => {
-                        *extent = (*extent).max(j + 1 + len1);
-                        let s = u1 * inverse1;
-                        for (t, &u) in target.iter_mut().zip(&second[c - 1..]) {
-                            *t -= s * u;
-                        }
-                    }
-                    (true, true) => {
-                        *extent = (*extent).max(j + len0).max(j + 1 + len1);
-                        let (s0, s1) = (u0 * inverse0, u1 * inverse1);
-                        let (v0, v1) = (&first[c..], &second[c - 1..]);
-                        let common = v0.len().min(v1.len());
-                        subtract_two_products(&mut target[..common], (s0, v0), (s1, v1));
-                        for (t, &u) in target[common..].iter_mut().zip(&v0[common..]) {
-                            *t -= s0 * u;
-                        }
-                        for (t, &u) in target[common..].iter_mut().zip(&v1[common..]) {
-                            *t -= s1 * u;
-                        }
-                    }
+                *extent = (*extent).max(j + reach);
+                let len = reach + 1 - c;
+                let target = &mut rest[(c - 2) * stride..(c - 2) * stride + len];
+                let (s0, s1) = (u0 * inverse0, u1 * inverse1);
+                let v1 = &second[c - 1..c - 1 + len];
+                // Column j's slot ends at row j + b: the row past it (column j + 1's reach to
+                // row j + 1 + b) is outside column j's band.
+                let within = len.min(stride - c);
+                subtract_two_products(
+                    &mut target[..within],
+                    (s0, &first[c..c + within]),
+                    (s1, &v1[..within]),
+                );
+                for (t, &u) in target[within..].iter_mut().zip(&v1[within..]) {
+                    *t -= s1 * u;
                 }
             }
-            for v in &mut first[1..] {
+            for v in &mut first[1..=len0] {
                 *v *= inverse0;
             }
-            for v in &mut second[1..] {
+            for v in &mut second[1..=len1] {
                 *v *= inverse1;
             }
             j += 2;
