@@ -67,6 +67,20 @@ const STALL_ITERATIONS: usize = 12;
 /// A step to the boundary with a ratio of actual to predicted merit reduction above this
 /// doubles the radius ...
 const GROWTH_RATIO: f64 = 0.75;
+/// A step whose ratio is below this cuts the radius below the step's length: to
+/// [`REJECTED_SHRINK`] of it when the step is rejected, to [`POOR_STEP_SHRINK`] when it is
+/// accepted.
+const SHRINK_RATIO: f64 = 0.25;
+/// The radius after a rejected step, as a share of that step's length.
+const REJECTED_SHRINK: f64 = 0.25;
+/// The radius after an accepted step with a poor ratio, as a share of that step's length.
+/// Noisy tracked frames with markers creep along the prior's curved valley in steps whose
+/// ratios fall to 0.1-0.4 and rise again; cutting the radius to a quarter after each such
+/// step (as after a rejection) cost them the iterations to grow it back: with a half,
+/// noisy vision frames at N = 50-200 take 5-8 % fewer iterations at the default noise
+/// (N = 100: 18.9 -> 17.5), fusion 1-7 %, at other noise levels similarly
+/// (`docs/performance.md`, stop 24).
+const POOR_STEP_SHRINK: f64 = 0.5;
 /// ... or above this one, for problems that take the faster steps
 /// ([`Problem::shifted_newton`]): noisy vision frames at N = 100 otherwise crawled along
 /// the prior's valley at ratios of 0.6-0.72 with a fixed radius for a hundred iterations
@@ -1180,8 +1194,13 @@ pub fn solve<P: Problem>(
         radius_before_step = radius;
         if ratio > grow_at && step_norm >= 0.8 * radius {
             radius *= 2.0;
-        } else if ratio < 0.25 {
-            radius = 0.25 * step_norm.min(radius);
+        } else if ratio < SHRINK_RATIO {
+            let share = if accepted {
+                POOR_STEP_SHRINK
+            } else {
+                REJECTED_SHRINK
+            };
+            radius = share * step_norm.min(radius);
         }
         if predicted > roundoff {
             measured_radius = radius;
