@@ -67,6 +67,11 @@ const STALL_ITERATIONS: usize = 12;
 /// A step to the boundary with a ratio of actual to predicted merit reduction above this
 /// doubles the radius ...
 const GROWTH_RATIO: f64 = 0.75;
+/// ... or above this one, for problems that take the faster steps
+/// ([`Problem::shifted_newton`]): noisy vision frames at N = 100 otherwise crawled along
+/// the prior's valley at ratios of 0.6-0.72 with a fixed radius for a hundred iterations
+/// (46.5 -> 31.3 iterations per frame on average).
+const EAGER_GROWTH_RATIO: f64 = 0.5;
 /// A step whose ratio is below this cuts the radius below the step's length: to
 /// [`REJECTED_SHRINK`] of it when the step is rejected, to [`POOR_STEP_SHRINK`] when it is
 /// accepted.
@@ -78,14 +83,9 @@ const REJECTED_SHRINK: f64 = 0.25;
 /// ratios fall to 0.1-0.4 and rise again; cutting the radius to a quarter after each such
 /// step (as after a rejection) cost them the iterations to grow it back: with a half,
 /// noisy vision frames at N = 50-200 take 5-8 % fewer iterations at the default noise
-/// (N = 100: 18.9 -> 17.5), fusion 1-7 %, at other noise levels similarly
-/// (`docs/performance.md`, stop 24).
+/// (N = 100: 18.9 -> 17.5; N = 25 3 % more), fusion 0-7 % fewer; at twice the noise vision
+/// 1-7 %, at half of it 0-4 % (`docs/performance.md`, stop 24).
 const POOR_STEP_SHRINK: f64 = 0.5;
-/// ... or above this one, for problems that take the faster steps
-/// ([`Problem::shifted_newton`]): noisy vision frames at N = 100 otherwise crawled along
-/// the prior's valley at ratios of 0.6-0.72 with a fixed radius for a hundred iterations
-/// (46.5 -> 31.3 iterations per frame on average).
-const EAGER_GROWTH_RATIO: f64 = 0.5;
 /// The smallest share of the cold radius `1 + |x|_inf` a warm start begins with.
 const WARM_RADIUS_FLOOR: f64 = 1e-3;
 /// Second-order corrections tried on a rejected step, for problems that take the faster
