@@ -384,11 +384,9 @@ fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
     let cauchy_norm = scale.abs() * norm(steepest);
     // The regularized minimum-norm step loses its accuracy when `J` is rank deficient (its
     // range-complement part cancels in roundoff); it is kept only when it beats the Cauchy
-    // point on the linearized violation.
-    let cauchy_violation = {
-        ws.jacobian.mul_vec(steepest, &mut ws.constraint_scratch);
-        linearized(&ws.constraint_scratch, scale.max(-radius / norm(steepest)))
-    };
+    // point on the linearized violation. (`constraint_scratch` still holds `J` times the
+    // steepest descent direction.)
+    let cauchy_violation = linearized(&ws.constraint_scratch, scale.max(-radius / norm(steepest)));
     let newton_is_better = newton_violation < cauchy_violation;
     if newton_norm <= radius && newton_is_better {
         return;
