@@ -30,7 +30,7 @@
 //! when the largest coefficient pair changes) and reuse every buffer.
 
 use super::hessian::Hessian;
-use super::sparse::{dot, BandCholesky, BandLu, RowWindows, SymmetricBand};
+use super::sparse::{dot, with_const_length, BandCholesky, BandLu, RowWindows, SymmetricBand};
 
 /// Relative regularization of `A A^T` (rank-deficient constraint Jacobians), when its
 /// factorization without one meets a pivot below [`UNSHIFTED_PIVOT_FLOOR`] of its diagonal
@@ -70,6 +70,17 @@ struct GramEntry {
     len: usize,
 }
 
+/// The entries of `J J^T` listed in `entries`, each a product of `L` values of two rows.
+fn gram_products<const L: usize>(entries: &[GramEntry], values: &[f64], stored: &mut [f64]) {
+    for e in entries {
+        let (u, v): (&[f64; L], &[f64; L]) = (
+            values[e.first..e.first + L].try_into().expect("L values"),
+            values[e.second..e.second + L].try_into().expect("L values"),
+        );
+        stored[e.target] = dot(u, v);
+    }
+}
+
 /// Factored normal equations of the rows `A`.
 #[derive(Debug, Default)]
 pub(super) struct NormalEquations {
@@ -82,6 +93,9 @@ pub(super) struct NormalEquations {
     /// is then one dot product per entry (at N = 100 the window arithmetic of every pair
     /// cost more than the products).
     gram: Vec<GramEntry>,
+    /// `gram` sorted by the products' lengths: each length's entries end at its `usize`
+    /// (the rows' windows have a few lengths, and a product of a fixed length is unrolled).
+    gram_lengths: Vec<(usize, usize)>,
     normal: Option<SymmetricBand>,
     cholesky: BandCholesky,
     ok: bool,
@@ -145,6 +159,7 @@ impl NormalEquations {
                 // Room for the band's entries with the margin, so that a moving gauge row
                 // does not allocate.
                 self.gram.reserve(r * (bandwidth + 1 + BAND_MARGIN));
+                self.gram_lengths.reserve(a.max_window() + 1 + BAND_MARGIN);
             }
         }
         // (The reshaped band is zero: the factorizations write only the entries below.)
@@ -163,6 +178,16 @@ impl NormalEquations {
                         len: hi - lo,
                     });
                 }
+            }
+        }
+        // (Each entry writes its own place: their order does not change the values. An
+        // unstable sort does not allocate.)
+        self.gram.sort_unstable_by_key(|e| (e.len, e.target));
+        self.gram_lengths.clear();
+        for (k, e) in self.gram.iter().enumerate() {
+            match self.gram_lengths.last_mut() {
+                Some((len, end)) if *len == e.len => *end = k + 1,
+                _ => self.gram_lengths.push((e.len, k + 1)),
             }
         }
         self.sorted.resize(r, 0.0);
@@ -220,11 +245,21 @@ impl NormalEquations {
         // Every entry the rows' overlaps can make nonzero is written (the others stay zero
         // from the reshape): no clearing.
         let stored = normal.values_mut();
-        for e in &self.gram {
-            stored[e.target] = dot(
-                &values[e.first..e.first + e.len],
-                &values[e.second..e.second + e.len],
+        let mut start = 0;
+        for &(len, end) in &self.gram_lengths {
+            let entries = &self.gram[start..end];
+            with_const_length!(
+                len,
+                [1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24],
+                gram_products(entries, values, stored),
+                for e in entries {
+                    stored[e.target] = dot(
+                        &values[e.first..e.first + len],
+                        &values[e.second..e.second + len],
+                    );
+                }
             );
+            start = end;
         }
         let border_norm = if border == 1 {
             let (_, g) = a.window(r);

@@ -217,6 +217,7 @@ impl RowWindows {
 /// `a . b` (over the shorter of the two), summed in four interleaved partial sums: a
 /// single running sum is one chain of dependent additions the compiler may not reorder, and
 /// the band solves spend most of their time in these products.
+#[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
@@ -242,6 +243,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// next unknown start before the last one is known (the chain from unknown to unknown is
 /// one product and one subtraction instead of the whole sum; a back substitution of order
 /// 809 and half-width 27, timed alone, went from 10.0 to 5.7 us).
+#[inline(always)]
 fn substitute(x_j: f64, column: &[f64], next: &[f64]) -> f64 {
     let len = column.len().min(next.len());
     if len == 0 {
@@ -477,6 +479,141 @@ impl SymmetricSink for SymmetricBand {
     }
 }
 
+/// Column `j` of a right-looking band Cholesky factorization (`stride` slots per column,
+/// `len` entries below the diagonal): the pivot `sqrt(a_jj + shift)`, checked against
+/// `floor` times its entry of `original + shift I`, the column scaled by it, and its outer
+/// product taken from the trailing columns it reaches. `false` at a refused pivot.
+#[inline(always)]
+fn cholesky_column(
+    data: &mut [f64],
+    original: &[f64],
+    j: usize,
+    stride: usize,
+    len: usize,
+    shift: f64,
+    floor: f64,
+) -> bool {
+    let d = data[j * stride] + shift;
+    if !(d > floor * (original[j * stride] + shift) && d > 0.0 && d.is_finite()) {
+        return false;
+    }
+    let d = d.sqrt();
+    let (head, tail) = data.split_at_mut((j + 1) * stride);
+    let column = &mut head[j * stride..j * stride + len + 1];
+    column[0] = d;
+    for v in &mut column[1..] {
+        *v /= d;
+    }
+    // A_ci -= L_cj L_ij for columns c = j + 1 ..= j + len, rows i = c ..= j + len.
+    for c in 1..=len {
+        let lcj = column[c];
+        if lcj == 0.0 {
+            continue;
+        }
+        let target = &mut tail[(c - 1) * stride..(c - 1) * stride + len - c + 1];
+        for (t, &lij) in target.iter_mut().zip(&column[c..]) {
+            *t -= lcj * lij;
+        }
+    }
+    true
+}
+
+/// `$kernel::<{ $value }>(args)` when `$value` is one of the literals listed, `$otherwise`
+/// when not: a kernel whose loops have a fixed length, for the compiler to unroll, for the
+/// common lengths, and the general loop for the others.
+macro_rules! with_const_length {
+    ($value:expr, [$($w:literal)*], $kernel:ident $args:tt, $otherwise:expr) => {
+        match $value {
+            $($w => $kernel::<$w> $args,)*
+            _ => $otherwise,
+        }
+    };
+}
+pub(crate) use with_const_length;
+
+/// [`with_const_length`] for the kernels of a band's stride `S = b + 1` (`b` sub-diagonals):
+/// `b` from 1 to 16, the normal equations' bands.
+macro_rules! with_fixed_stride {
+    ($b:expr, $kernel:ident $args:tt, $otherwise:expr) => {
+        with_const_length!(
+            $b + 1,
+            [2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17],
+            $kernel $args,
+            $otherwise
+        )
+    };
+}
+
+/// The forward substitution of [`BandCholesky::solve_in_place`] over the pairs of columns
+/// `j, j + 1 < full` that both reach a whole band of `S - 1` sub-diagonals: the same
+/// operations as its general loop, in loops of fixed lengths. Returns the first column left.
+fn forward_full_pairs<const S: usize>(data: &[f64], rhs: &mut [f64], full: usize) -> usize {
+    let mut j = 0;
+    while j + 1 < full {
+        let c0: &[f64; S] = data[j * S..(j + 1) * S].try_into().expect("one column");
+        let c1: &[f64; S] = data[(j + 1) * S..(j + 2) * S]
+            .try_into()
+            .expect("one column");
+        let y0 = rhs[j] / c0[0];
+        let y1 = (rhs[j + 1] - c0[1] * y0) / c1[0];
+        rhs[j] = y0;
+        rhs[j + 1] = y1;
+        // `subtract_two_columns` with column j's `S - 2` rows below j + 1 and column j + 1's
+        // `S - 1`.
+        let x = &mut rhs[j + 2..j + 1 + S];
+        for k in 0..S - 2 {
+            x[k] = (x[k] - y0 * c0[k + 2]) - y1 * c1[k + 1];
+        }
+        x[S - 2] -= c1[S - 1] * y1;
+        j += 2;
+    }
+    j
+}
+
+/// The back substitution of [`BandCholesky::solve_in_place`] over the columns `j < full`
+/// (each reaching a whole band of `S - 1` sub-diagonals), in loops of fixed lengths.
+fn backward_full_columns<const S: usize>(data: &[f64], rhs: &mut [f64], full: usize) {
+    for j in (0..full).rev() {
+        let c: &[f64; S] = data[j * S..(j + 1) * S].try_into().expect("one column");
+        rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..j + S]) / c[0];
+    }
+}
+
+/// [`cholesky_column`] for columns `0 .. full` of a band of `S - 1` sub-diagonals, each
+/// reaching the whole band: the loops have fixed lengths, for the compiler to unroll.
+fn cholesky_full_columns<const S: usize>(
+    data: &mut [f64],
+    original: &[f64],
+    full: usize,
+    shift: f64,
+    floor: f64,
+) -> bool {
+    for j in 0..full {
+        let d = data[j * S] + shift;
+        if !(d > floor * (original[j * S] + shift) && d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let d = d.sqrt();
+        let (head, tail) = data[j * S..(j + S) * S].split_at_mut(S);
+        let column: &mut [f64; S] = head.try_into().expect("one column");
+        column[0] = d;
+        for v in &mut column[1..] {
+            *v /= d;
+        }
+        for c in 1..S {
+            let lcj = column[c];
+            if lcj == 0.0 {
+                continue;
+            }
+            let target = &mut tail[(c - 1) * S..c * S];
+            for r in c..S {
+                target[r - c] -= lcj * column[r];
+            }
+        }
+    }
+    true
+}
+
 /// The Cholesky factor `L` of a [`SymmetricBand`] (plus a diagonal shift), same band.
 #[derive(Clone, Debug, Default)]
 pub struct BandCholesky {
@@ -511,36 +648,29 @@ impl BandCholesky {
         };
         let (n, b) = (l.n, l.bandwidth);
         let stride = b + 1;
-        self.ok = true;
         // Right-looking: column j is finished, then its outer product leaves the trailing
-        // columns it reaches (each update a contiguous run of a column).
-        for j in 0..n {
-            let d = l.data[j * stride] + shift;
-            if !(d > floor * (matrix.data[j * stride] + shift) && d > 0.0 && d.is_finite()) {
-                self.ok = false;
-                return false;
-            }
-            let d = d.sqrt();
-            let len = b.min(n - 1 - j);
-            let (head, tail) = l.data.split_at_mut((j + 1) * stride);
-            let column = &mut head[j * stride..j * stride + len + 1];
-            column[0] = d;
-            for v in &mut column[1..] {
-                *v /= d;
-            }
-            // A_ci -= L_cj L_ij for columns c = j + 1 ..= j + len, rows i = c ..= j + len.
-            for c in 1..=len {
-                let lcj = column[c];
-                if lcj == 0.0 {
-                    continue;
-                }
-                let target = &mut tail[(c - 1) * stride..(c - 1) * stride + len - c + 1];
-                for (t, &lij) in target.iter_mut().zip(&column[c..]) {
-                    *t -= lcj * lij;
-                }
-            }
-        }
-        true
+        // columns it reaches (each update a contiguous run of a column). Columns that reach
+        // a whole band's width are eliminated by a kernel of that width, when it is one of
+        // the common ones (its loops then have fixed lengths), the last `b` by the general
+        // one.
+        let original = &matrix.data;
+        let full = n.saturating_sub(b);
+        self.ok = with_fixed_stride!(
+            b,
+            cholesky_full_columns(&mut l.data, original, full, shift, floor),
+            (0..full).all(|j| cholesky_column(&mut l.data, original, j, stride, b, shift, floor))
+        ) && (full..n).all(|j| {
+            cholesky_column(
+                &mut l.data,
+                original,
+                j,
+                stride,
+                b.min(n - 1 - j),
+                shift,
+                floor,
+            )
+        });
+        self.ok
     }
 
     /// Whether the last factorization succeeded.
@@ -569,9 +699,12 @@ impl BandCholesky {
         let (n, b) = (l.n, l.bandwidth);
         let stride = b + 1;
         // Forward, two columns at a time: the second unknown from the first in registers,
-        // then both columns' updates in one pass.
+        // then both columns' updates in one pass. Columns that reach a whole band's width go
+        // through a kernel of that width when it is a common one (fixed loop lengths; the
+        // same operations).
         let column = |j: usize| &l.data[j * stride..j * stride + 1 + b.min(n - 1 - j)];
-        let mut j = 0;
+        let full = n.saturating_sub(b);
+        let mut j = with_fixed_stride!(b, forward_full_pairs(&l.data, rhs, full), 0);
         while j + 1 < n {
             let (c0, c1) = (column(j), column(j + 1));
             let y0 = rhs[j] / c0[0];
@@ -588,11 +721,18 @@ impl BandCholesky {
         if j < n {
             rhs[j] /= column(j)[0];
         }
-        for j in (0..n).rev() {
+        for j in (full..n).rev() {
             let c = column(j);
-            let end = (j + b + 1).min(n);
-            rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..end]) / c[0];
+            rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..n]) / c[0];
         }
+        with_fixed_stride!(
+            b,
+            backward_full_columns(&l.data, rhs, full),
+            for j in (0..full).rev() {
+                let c = column(j);
+                rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..=j + b]) / c[0];
+            }
+        );
     }
 }
 
@@ -1267,7 +1407,18 @@ mod tests {
 
     #[test]
     fn band_products_and_cholesky_match_dense_algebra() {
-        for (n, b) in [(1, 0), (7, 2), (12, 11), (30, 5)] {
+        // Bands narrower than the matrix take the fixed-width kernels for b = 1 ..= 16 (b = 11
+        // is the lifted vision problem's normal equations), the general loops past them.
+        for (n, b) in [
+            (1, 0),
+            (7, 2),
+            (12, 11),
+            (30, 5),
+            (40, 11),
+            (41, 16),
+            (45, 17),
+            (9, 1),
+        ] {
             let m = random_band(n, b, n as u64);
             let dense = m.to_dense();
             assert_eq!(dense, dense.transpose());
