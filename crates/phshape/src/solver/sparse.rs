@@ -497,12 +497,12 @@ fn cholesky_column(
     if !(d > floor * (original[j * stride] + shift) && d > 0.0 && d.is_finite()) {
         return false;
     }
-    let d = d.sqrt();
+    let inverse = 1.0 / d.sqrt();
     let (head, tail) = data.split_at_mut((j + 1) * stride);
     let column = &mut head[j * stride..j * stride + len + 1];
-    column[0] = d;
+    column[0] = inverse;
     for v in &mut column[1..] {
-        *v /= d;
+        *v *= inverse;
     }
     // A_ci -= L_cj L_ij for columns c = j + 1 ..= j + len, rows i = c ..= j + len.
     for c in 1..=len {
@@ -554,8 +554,8 @@ fn forward_full_pairs<const S: usize>(data: &[f64], rhs: &mut [f64], full: usize
         let c1: &[f64; S] = data[(j + 1) * S..(j + 2) * S]
             .try_into()
             .expect("one column");
-        let y0 = rhs[j] / c0[0];
-        let y1 = (rhs[j + 1] - c0[1] * y0) / c1[0];
+        let y0 = rhs[j] * c0[0];
+        let y1 = (rhs[j + 1] - c0[1] * y0) * c1[0];
         rhs[j] = y0;
         rhs[j + 1] = y1;
         // `subtract_two_columns` with column j's `S - 2` rows below j + 1 and column j + 1's
@@ -575,7 +575,7 @@ fn forward_full_pairs<const S: usize>(data: &[f64], rhs: &mut [f64], full: usize
 fn backward_full_columns<const S: usize>(data: &[f64], rhs: &mut [f64], full: usize) {
     for j in (0..full).rev() {
         let c: &[f64; S] = data[j * S..(j + 1) * S].try_into().expect("one column");
-        rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..j + S]) / c[0];
+        rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..j + S]) * c[0];
     }
 }
 
@@ -593,12 +593,12 @@ fn cholesky_full_columns<const S: usize>(
         if !(d > floor * (original[j * S] + shift) && d > 0.0 && d.is_finite()) {
             return false;
         }
-        let d = d.sqrt();
+        let inverse = 1.0 / d.sqrt();
         let (head, tail) = data[j * S..(j + S) * S].split_at_mut(S);
         let column: &mut [f64; S] = head.try_into().expect("one column");
-        column[0] = d;
+        column[0] = inverse;
         for v in &mut column[1..] {
-            *v /= d;
+            *v *= inverse;
         }
         for c in 1..S {
             let lcj = column[c];
@@ -617,6 +617,10 @@ fn cholesky_full_columns<const S: usize>(
 /// The Cholesky factor `L` of a [`SymmetricBand`] (plus a diagonal shift), same band.
 #[derive(Clone, Debug, Default)]
 pub struct BandCholesky {
+    /// `L` below the diagonal, and `1 / L_jj` on it: the solves multiply by the inverse
+    /// pivots (a division on a substitution's chain from unknown to unknown costs three
+    /// times a product's latency), and a column is scaled by one division, as LAPACK's
+    /// `dpbtf2` does.
     factor: Option<SymmetricBand>,
     ok: bool,
 }
@@ -707,10 +711,10 @@ impl BandCholesky {
         let mut j = with_fixed_stride!(b, forward_full_pairs(&l.data, rhs, full), 0);
         while j + 1 < n {
             let (c0, c1) = (column(j), column(j + 1));
-            let y0 = rhs[j] / c0[0];
+            let y0 = rhs[j] * c0[0];
             let y1 = match c0.get(1) {
-                Some(l) => (rhs[j + 1] - l * y0) / c1[0],
-                None => rhs[j + 1] / c1[0],
+                Some(l) => (rhs[j + 1] - l * y0) * c1[0],
+                None => rhs[j + 1] * c1[0],
             };
             rhs[j] = y0;
             rhs[j + 1] = y1;
@@ -719,18 +723,18 @@ impl BandCholesky {
             j += 2;
         }
         if j < n {
-            rhs[j] /= column(j)[0];
+            rhs[j] *= column(j)[0];
         }
         for j in (full..n).rev() {
             let c = column(j);
-            rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..n]) / c[0];
+            rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..n]) * c[0];
         }
         with_fixed_stride!(
             b,
             backward_full_columns(&l.data, rhs, full),
             for j in (0..full).rev() {
                 let c = column(j);
-                rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..=j + b]) / c[0];
+                rhs[j] = substitute(rhs[j], &c[1..], &rhs[j + 1..=j + b]) * c[0];
             }
         );
     }
