@@ -523,16 +523,11 @@ const ROW_DELAY: usize = 2;
 /// Where one value of a row's window goes in the assembled system ([`LiftedKkt`]'s plans).
 #[derive(Clone, Copy, Debug)]
 enum RowTarget {
-    /// The band storage indices of the entry above the diagonal (the row's unknown comes
-    /// after the column's) and of its transpose below ([`NO_ENTRY`] when the assembly
-    /// keeps the upper triangle only).
-    Band(usize, usize),
+    /// The storage index of the entry in the upper triangle (the assembly keeps only it).
+    Band(usize),
     /// An entry on an eliminated unknown: a coupling of its rows.
     Coupling { unknown: usize, row: usize },
 }
-
-/// No second entry ([`RowTarget::Band`]).
-const NO_ENTRY: usize = usize::MAX;
 
 /// The targets of `rows`' values (by value offset), the rows being the system's unknowns
 /// `first ..`.
@@ -542,7 +537,6 @@ fn plan_rows(
     first: usize,
     (eliminated, position): (&[bool], &[usize]),
     lu: &BandLu,
-    upper: bool,
 ) {
     plan.clear();
     // (The rows' values lie one row after another: the plan follows them in order.)
@@ -556,10 +550,8 @@ fn plan_rows(
                     row: first + k,
                 }
             } else {
-                // (A row comes after the unknowns: the first entry is the upper one.)
                 let (pr, pc) = (position[first + k], position[col]);
-                let lower = if upper { NO_ENTRY } else { lu.index(pr, pc) };
-                RowTarget::Band(lu.index(pc, pr), lower)
+                RowTarget::Band(lu.index(pr.min(pc), pr.max(pc)))
             }
         }));
     }
@@ -788,8 +780,19 @@ impl LiftedKkt {
     pub fn prepare(&mut self, w: &Hessian, a: &RowWindows, orbit: bool) {
         self.orbit_expected = orbit;
         self.reorder(w, a);
+        self.reset_storage();
+    }
+
+    /// Resets the factorization's storage to the zero matrix of the system's shape: compact
+    /// (the upper triangle) for a band, general for the dense system, whose elimination
+    /// order gathers whole rows.
+    fn reset_storage(&mut self) {
         let size = self.work.len();
-        self.lu.reset(size, self.bandwidth, self.bandwidth);
+        if self.symmetric_order.is_empty() {
+            self.lu.reset_symmetric(size, self.bandwidth);
+        } else {
+            self.lu.reset(size, self.bandwidth, self.bandwidth);
+        }
     }
 
     /// Solves the factored (local) system in the original order, in place.
@@ -946,12 +949,14 @@ impl LiftedKkt {
         let chain = &w.chain;
         let c = chain.rows().nrows();
         let size = self.work.len();
-        self.lu.reset(size, self.bandwidth, self.bandwidth);
+        self.reset_storage();
         let pos = &self.position;
-        // The dense system (short chains; `position` is the identity) is assembled in its
-        // upper triangle and mirrored once at the end, so that the chain's outer products
-        // are summed once per pair of unknowns. (Column `j` of the band holds the entries
-        // `(i, j)`, `i >= j`: their transposes `(j, i)` are the upper ones.)
+        // The upper triangle only: a band's storage keeps no other
+        // ([`BandLu::reset_symmetric`]), and the dense system (short chains; `position` is
+        // the identity) is mirrored once at the end, so that the chain's outer products are
+        // summed once per pair of unknowns. (Column `j` of the Hessian's band holds the
+        // entries `(i, j)`, `i >= j`: their transposes `(j, i)` are the upper ones, primal
+        // unknowns being placed in their order.)
         let upper = self.dense_chain;
         // The dense system's order is the identity: the upper triangle's row `j` from
         // column `j` on is the band's column `j`, added whole.
@@ -972,14 +977,7 @@ impl LiftedKkt {
             }
             for (i, &v) in (j..).zip(w.band.column(j)) {
                 if v != 0.0 && !self.eliminated[i] {
-                    if upper {
-                        self.lu.add(pos[j], pos[i], v);
-                        continue;
-                    }
-                    self.lu.add(pos[i], pos[j], v);
-                    if i != j {
-                        self.lu.add(pos[j], pos[i], v);
-                    }
+                    self.lu.add(pos[j], pos[i], v);
                 }
             }
         }
@@ -995,28 +993,16 @@ impl LiftedKkt {
         self.found_couplings.clear();
         if !self.planned {
             let order = (self.eliminated.as_slice(), pos.as_slice());
-            plan_rows(&mut self.row_plan, a, n, order, &self.lu, upper);
+            plan_rows(&mut self.row_plan, a, n, order, &self.lu);
             if !self.dense_chain {
-                plan_rows(
-                    &mut self.chain_plan,
-                    chain.rows(),
-                    n + r,
-                    order,
-                    &self.lu,
-                    upper,
-                );
+                plan_rows(&mut self.chain_plan, chain.rows(), n + r, order, &self.lu);
             }
             self.planned = true;
         }
         let mut put_rows = |plan: &[RowTarget], rows: &RowWindows| {
             for (&target, &value) in plan.iter().zip(rows.values()) {
                 match target {
-                    RowTarget::Band(first, second) => {
-                        self.lu.add_at(first, value);
-                        if second != NO_ENTRY {
-                            self.lu.add_at(second, value);
-                        }
-                    }
+                    RowTarget::Band(index) => self.lu.add_at(index, value),
                     RowTarget::Coupling { unknown, row } => {
                         if value != 0.0 {
                             self.found_couplings.push((unknown, row, value));
@@ -1038,9 +1024,8 @@ impl LiftedKkt {
                 let mut diagonal = inverse(group);
                 if group > 0 {
                     diagonal += inverse(group - 1);
-                    let v = inverse(group - 1);
-                    self.lu.add(pos[n + r + k], pos[n + r + k - s], v);
-                    self.lu.add(pos[n + r + k - s], pos[n + r + k], v);
+                    let (p, q) = (pos[n + r + k], pos[n + r + k - s]);
+                    self.lu.add(p.min(q), p.max(q), inverse(group - 1));
                 }
                 self.lu.add(pos[n + r + k], pos[n + r + k], -diagonal);
             }
@@ -1052,7 +1037,7 @@ impl LiftedKkt {
             for &(_, i, vi) in group {
                 for &(_, j, vj) in group {
                     let (pi, pj) = (self.position[i], self.position[j]);
-                    if !upper || pi <= pj {
+                    if pi <= pj {
                         self.lu.add(pi, pj, -vi * vj / d);
                     }
                 }
@@ -1063,10 +1048,7 @@ impl LiftedKkt {
             let q = pos[n + r - 1];
             for (j, &d) in self.delta.iter().enumerate() {
                 if d != 0.0 {
-                    if !upper {
-                        self.lu.add(q, pos[j], d);
-                    }
-                    self.lu.add(pos[j], q, d);
+                    self.lu.add(pos[j].min(q), pos[j].max(q), d);
                 }
             }
         }

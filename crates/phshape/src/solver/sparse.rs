@@ -778,6 +778,18 @@ pub struct BandLu {
     /// factorization of a band started (the rows the residual check reads; empty: the
     /// whole band).
     spans: Vec<(usize, usize)>,
+    /// Whether `data` holds a symmetric matrix compactly ([`Self::reset_symmetric`]): its
+    /// upper triangle only, row `i`'s columns `i ..= i + kl` at `i * (kl + 1)`.
+    compact: bool,
+    /// [`Self::at`]'s layout: the storage from one row's diagonal to the next one's, less
+    /// one, and the columns a row keeps left of its diagonal.
+    row_step: usize,
+    lower_room: usize,
+    /// The compact matrix while the LU fallback expands it into `data`.
+    spare: Vec<f64>,
+    /// The residual check's products `A x` and `|A| |x|` of a compact matrix.
+    products: Vec<f64>,
+    sizes: Vec<f64>,
 }
 
 /// Whether the first entry of a column (its pivot, the rest below it) passes
@@ -811,7 +823,9 @@ impl BandLu {
         self.kl = kl.min(n.saturating_sub(1));
         self.ku = ku.min(n.saturating_sub(1));
         let width = self.width();
-        let same_shape = old_shape == (n, self.kl, self.ku) && self.data.len() == n * width;
+        let same_shape =
+            old_shape == (n, self.kl, self.ku) && !self.compact && self.data.len() == n * width;
+        self.set_layout(false);
         if same_shape && self.symmetric && self.spans.len() == n {
             // The last factorization was the symmetric one of a band: `data` still holds
             // that matrix, whose nonzeros lie within each row's span.
@@ -840,8 +854,70 @@ impl BandLu {
         self.symmetric = false;
     }
 
+    /// Resets to the zero symmetric `n x n` matrix with `b` sub- and super-diagonals, stored
+    /// compactly: its upper triangle only, row `i`'s columns `i ..= i + b` one after another
+    /// (reusing the buffers). The callers add the entries `(i, j)`, `i <= j`, only; it is
+    /// factored by [`Self::factor_symmetric`] (without an elimination order), whose
+    /// residual check reads the matrix by symmetry, and its LU fallback expands it.
+    ///
+    /// A third of the general band's storage (which keeps both triangles and the room for
+    /// pivoting's fill): at N = 100 the lifted KKT system's is 180 kB instead of 530 kB, and
+    /// the assembly writes and clears each entry once.
+    pub fn reset_symmetric(&mut self, n: usize, b: usize) {
+        let b = b.min(n.saturating_sub(1));
+        let stride = b + 1;
+        let same_shape = self.compact
+            && (self.n, self.kl, self.ku) == (n, b, b)
+            && self.data.len() == n * stride;
+        if same_shape && self.symmetric && self.spans.len() == n {
+            // The last factorization was of this storage: it still holds the matrix, whose
+            // nonzeros lie within each row's span.
+            for (i, &(_, last)) in self.spans.iter().enumerate() {
+                self.data[i * stride..=i * stride + (last - i)].fill(0.0);
+            }
+        } else if same_shape {
+            self.data.fill(0.0);
+        } else {
+            self.data.clear();
+            self.data.resize(n * stride, 0.0);
+        }
+        self.n = n;
+        self.kl = b;
+        self.ku = b;
+        self.set_layout(true);
+        self.multipliers.resize(n * b, 0.0);
+        self.pivots.resize(n, 0);
+        self.extent.resize(n, 0);
+        self.ok = false;
+        self.symmetric = false;
+    }
+
+    /// The general band's row length (with the room for pivoting's fill).
     fn width(&self) -> usize {
         2 * self.kl + self.ku + 1
+    }
+
+    /// A compact symmetric matrix ([`Self::reset_symmetric`]) written into the general
+    /// band storage, both triangles, for the LU; nothing for a general one.
+    fn expand_compact(&mut self) {
+        if !self.compact {
+            return;
+        }
+        let (n, stride) = (self.n, self.kl + 1);
+        // (Copied, not swapped: `data` keeps the capacity reserved for the general band.)
+        self.spare.clear();
+        self.spare.extend_from_slice(&self.data);
+        self.set_layout(false);
+        self.data.clear();
+        self.data.resize(n * self.width(), 0.0);
+        for i in 0..n {
+            for k in 0..stride.min(n - i) {
+                let v = self.spare[i * stride + k];
+                let (upper, lower) = (self.at(i, i + k), self.at(i + k, i));
+                self.data[upper] = v;
+                self.data[lower] = v;
+            }
+        }
     }
 
     /// Reserves room for an `n x n` matrix with bands up to `kl`, `ku`, so that a later
@@ -860,11 +936,32 @@ impl BandLu {
         self.order.reserve(n.saturating_sub(self.order.len()));
         self.permuted.reserve(n.saturating_sub(self.permuted.len()));
         self.spans.reserve(n.saturating_sub(self.spans.len()));
+        self.spare
+            .reserve((n * (kl.max(ku) + 1)).saturating_sub(self.spare.len()));
+        self.products.reserve(n.saturating_sub(self.products.len()));
+        self.sizes.reserve(n.saturating_sub(self.sizes.len()));
     }
 
+    /// Where entry `(i, j)` is stored: `i * row_step + j + lower_room` (compact:
+    /// `i * (kl + 1) + (j - i)`; general: `i * width + (j + kl - i)`).
+    #[inline]
     fn at(&self, i: usize, j: usize) -> usize {
-        debug_assert!(j + self.kl >= i && j <= i + self.ku + self.kl);
-        i * self.width() + (j + self.kl - i)
+        debug_assert!(if self.compact {
+            i <= j && j <= i + self.ku
+        } else {
+            j + self.kl >= i && j <= i + self.ku + self.kl
+        });
+        i * self.row_step + j + self.lower_room
+    }
+
+    /// Sets the storage mode, and [`Self::at`]'s layout for it and the bands.
+    fn set_layout(&mut self, compact: bool) {
+        self.compact = compact;
+        (self.row_step, self.lower_room) = if compact {
+            (self.kl, 0)
+        } else {
+            (self.width() - 1, self.kl)
+        };
     }
 
     /// Where entry `(i, j)` (inside the band) is stored, for [`Self::add_at`]: an assembly
@@ -923,6 +1020,7 @@ impl BandLu {
     /// # Panics
     /// If the band is not the whole matrix.
     pub fn mirror_upper(&mut self) {
+        assert!(!self.compact, "mirroring a compact symmetric matrix");
         let n = self.n;
         assert!(
             self.kl + 1 >= n && self.ku + 1 >= n,
@@ -943,6 +1041,7 @@ impl BandLu {
     /// KKT system end at different columns and rarely need a swap (a sixth less time for
     /// the lifted vision frame at N = 100: `docs/performance.md`).
     pub fn factor(&mut self) -> bool {
+        self.expand_compact();
         self.symmetric = false;
         let (n, kl) = (self.n, self.kl);
         let width = self.width();
@@ -1029,7 +1128,7 @@ impl BandLu {
             return self.factor();
         }
         assert!(
-            order.is_empty() || (b + 1 == n && order.len() == n),
+            order.is_empty() || (b + 1 == n && order.len() == n && !self.compact),
             "an elimination order for a band or of another size"
         );
         self.ok = false;
@@ -1287,7 +1386,10 @@ impl BandLu {
 
     /// Whether `A x = b` holds to [`SYMMETRIC_RESIDUAL`] (componentwise scale), `A` read
     /// from the band storage.
-    fn residual_is_small(&self, x: &[f64], b: &[f64]) -> bool {
+    fn residual_is_small(&mut self, x: &[f64], b: &[f64]) -> bool {
+        if self.compact {
+            return self.compact_residual_is_small(x, b);
+        }
         let n = self.n;
         let (mut worst, mut scale) = (0.0f64, 0.0f64);
         for (i, bi) in b.iter().enumerate().take(n) {
@@ -1300,6 +1402,45 @@ impl BandLu {
             worst = worst.max((bi - ax).abs());
             scale = scale.max(size + bi.abs());
         }
+        worst <= SYMMETRIC_RESIDUAL * scale && worst.is_finite()
+    }
+
+    /// [`Self::residual_is_small`] for a compact symmetric matrix: row `i`'s stored entries
+    /// give `(A x)_i` from the columns `j >= i` and, by symmetry, `(A x)_j` their share
+    /// `a_ij x_i`.
+    fn compact_residual_is_small(&mut self, x: &[f64], b: &[f64]) -> bool {
+        let (n, stride) = (self.n, self.kl + 1);
+        let (mut products, mut sizes) = (
+            std::mem::take(&mut self.products),
+            std::mem::take(&mut self.sizes),
+        );
+        products.clear();
+        products.resize(n, 0.0);
+        sizes.clear();
+        sizes.resize(n, 0.0);
+        for i in 0..n {
+            let last = self.spans[i].1;
+            let row = &self.data[i * stride..=i * stride + (last - i)];
+            let (ax, size) = dot_and_size(row, &x[i..=last]);
+            products[i] += ax;
+            sizes[i] += size;
+            let xi = x[i];
+            for ((p, s), &a) in products[i + 1..=last]
+                .iter_mut()
+                .zip(&mut sizes[i + 1..=last])
+                .zip(&row[1..])
+            {
+                let v = a * xi;
+                *p += v;
+                *s += v.abs();
+            }
+        }
+        let (mut worst, mut scale) = (0.0f64, 0.0f64);
+        for ((bi, ax), size) in b.iter().zip(&products).zip(&sizes) {
+            worst = worst.max((bi - ax).abs());
+            scale = scale.max(size + bi.abs());
+        }
+        (self.products, self.sizes) = (products, sizes);
         worst <= SYMMETRIC_RESIDUAL * scale && worst.is_finite()
     }
 
@@ -1529,12 +1670,34 @@ mod tests {
     /// A KKT-like symmetric band matrix: an indefinite `W` on unknowns `0, 2, 4, ..` and a
     /// constraint row at every odd position coupled to its neighbours (the solver's order:
     /// each row after the first half of its window).
-    fn interleaved_kkt(n: usize, seed: u64) -> (BandLu, DMatrix<f64>) {
+    /// Resets `lu` to the zero symmetric `n x n` band of half-width `b`: compact (its upper
+    /// triangle, [`BandLu::reset_symmetric`]) or general.
+    fn reset_symmetric_band(lu: &mut BandLu, n: usize, b: usize, compact: bool) {
+        if compact {
+            lu.reset_symmetric(n, b);
+        } else {
+            lu.reset(n, b, b);
+        }
+    }
+
+    /// Adds the symmetric entry `(i, j)`: the upper one of a compact matrix, both otherwise.
+    fn add_symmetric(lu: &mut BandLu, i: usize, j: usize, v: f64) {
+        if lu.compact {
+            lu.add(i.min(j), i.max(j), v);
+        } else {
+            lu.add(i, j, v);
+            if i != j {
+                lu.add(j, i, v);
+            }
+        }
+    }
+
+    fn interleaved_kkt(n: usize, seed: u64, compact: bool) -> (BandLu, DMatrix<f64>) {
         let mut r = rng(seed);
         let b = 3;
         let mut lu = BandLu::default();
         lu.reserve(n, b, b);
-        lu.reset(n, b, b);
+        reset_symmetric_band(&mut lu, n, b, compact);
         let mut dense = DMatrix::zeros(n, n);
         for i in 0..n {
             for j in i.saturating_sub(b)..=i {
@@ -1545,104 +1708,112 @@ mod tests {
                     (false, false) => r.gen_range(-1.0..1.0),
                 };
                 if v != 0.0 {
-                    lu.add(i, j, v);
+                    add_symmetric(&mut lu, i, j, v);
                     dense[(i, j)] = v;
-                    if i != j {
-                        lu.add(j, i, v);
-                        dense[(j, i)] = v;
-                    }
+                    dense[(j, i)] = v;
                 }
             }
         }
         (lu, dense)
     }
 
+    /// Both storages of a symmetric band, the general one and the compact upper triangle,
+    /// factor and solve an interleaved KKT system, to the same bits.
     #[test]
     fn the_symmetric_factorization_solves_indefinite_kkt_systems() {
         for (n, seed) in [(1, 21), (7, 22), (40, 23), (121, 24)] {
-            let (mut lu, dense) = interleaved_kkt(n, seed);
-            assert!(lu.factor_symmetric(&[]), "n={n}");
-            assert!(lu.symmetric, "n={n}: refused");
             let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.9).sin() + 0.5).collect();
-            // The first solve checks the residual, the second trusts the factorization.
-            for _ in 0..2 {
-                let mut x = rhs.clone();
-                lu.solve_in_place(&mut x);
-                let x = DVector::from_vec(x);
-                let residual = &dense * &x - DVector::from_vec(rhs.clone());
-                let scale = dense.abs() * x.abs();
+            let mut solutions = Vec::new();
+            for compact in [false, true] {
+                let (mut lu, dense) = interleaved_kkt(n, seed, compact);
+                assert!(lu.factor_symmetric(&[]), "n={n}");
+                assert!(lu.symmetric, "n={n}: refused");
+                // The first solve checks the residual, the second trusts the factorization.
+                for _ in 0..2 {
+                    let mut x = rhs.clone();
+                    lu.solve_in_place(&mut x);
+                    solutions.push(x.clone());
+                    let x = DVector::from_vec(x);
+                    let residual = &dense * &x - DVector::from_vec(rhs.clone());
+                    let scale = dense.abs() * x.abs();
+                    assert!(
+                        residual.amax() < 1e-12 * (scale.amax() + 1.5),
+                        "n={n} compact={compact}: {} against {}",
+                        residual.amax(),
+                        scale.amax()
+                    );
+                }
                 assert!(
-                    residual.amax() < 1e-12 * (scale.amax() + 1.5),
-                    "n={n}: {} against {}",
-                    residual.amax(),
-                    scale.amax()
+                    lu.symmetric && lu.checked,
+                    "n={n} compact={compact}: fell back"
                 );
+                // The residual check reads every nonzero entry of each row.
+                for i in 0..n {
+                    let (first, last) = lu.spans[i];
+                    assert!(
+                        (0..n).all(|k| dense[(i, k)] == 0.0 || (first..=last).contains(&k)),
+                        "n={n} row {i}: {first}..={last}"
+                    );
+                }
             }
-            assert!(lu.symmetric && lu.checked, "n={n}: fell back");
-            // The residual check reads every nonzero entry of each row.
-            for i in 0..n {
-                let (first, last) = lu.spans[i];
-                assert!(
-                    (0..n).all(|k| dense[(i, k)] == 0.0 || (first..=last).contains(&k)),
-                    "n={n} row {i}: {first}..={last}"
-                );
-            }
+            assert!(solutions.windows(2).all(|w| w[0] == w[1]), "n={n}");
         }
     }
 
     /// A zero leading pivot is refused before any solve, a tiny one (multipliers of `1e9`)
-    /// by its first solve's residual: both fall back to the LU and solve the system; a
-    /// square matrix in an elimination order that puts the zero pivot after its row is
-    /// factored symmetrically.
+    /// by its first solve's residual: both fall back to the LU and solve the system, from
+    /// either storage (the compact one expanded); a square matrix in an elimination order
+    /// that puts the zero pivot after its row is factored symmetrically.
     #[test]
     fn the_symmetric_factorization_falls_back_to_the_lu() {
-        // [[0, 1], [1, 0]]: zero pivot.
-        let mut swap = BandLu::default();
-        swap.reset(2, 1, 1);
-        swap.add(0, 1, 1.0);
-        swap.add(1, 0, 1.0);
-        assert!(swap.factor_symmetric(&[]));
-        assert!(!swap.symmetric);
-        let mut x = vec![2.0, 3.0];
-        swap.solve_in_place(&mut x);
-        assert_eq!(x, vec![3.0, 2.0]);
-        // A pivot of 1e-9 against entries of 1: accepted, then refused by the residual.
-        let entries = [
-            (0, 0, 1e-9),
-            (0, 1, 1.0),
-            (1, 1, 1.0),
-            (1, 2, 1.0),
-            (2, 2, 1e-9),
-            (2, 3, 1.0),
-            (3, 3, 1.0),
-        ];
-        let mut tiny = BandLu::default();
-        tiny.reset(4, 1, 1);
-        let mut dense = DMatrix::zeros(4, 4);
-        for &(i, j, v) in &entries {
-            tiny.add(i, j, v);
-            dense[(i, j)] = v;
-            if i != j {
-                tiny.add(j, i, v);
+        for compact in [false, true] {
+            // [[0, 1], [1, 0]]: zero pivot.
+            let mut swap = BandLu::default();
+            reset_symmetric_band(&mut swap, 2, 1, compact);
+            add_symmetric(&mut swap, 0, 1, 1.0);
+            assert!(swap.factor_symmetric(&[]));
+            assert!(!swap.symmetric);
+            let mut x = vec![2.0, 3.0];
+            swap.solve_in_place(&mut x);
+            assert_eq!(x, vec![3.0, 2.0], "compact={compact}");
+            // A pivot of 1e-9 against entries of 1: accepted, then refused by the residual.
+            let entries = [
+                (0, 0, 1e-9),
+                (0, 1, 1.0),
+                (1, 1, 1.0),
+                (1, 2, 1.0),
+                (2, 2, 1e-9),
+                (2, 3, 1.0),
+                (3, 3, 1.0),
+            ];
+            let mut tiny = BandLu::default();
+            tiny.reserve(4, 1, 1);
+            reset_symmetric_band(&mut tiny, 4, 1, compact);
+            let mut dense = DMatrix::zeros(4, 4);
+            for &(i, j, v) in &entries {
+                add_symmetric(&mut tiny, i, j, v);
+                dense[(i, j)] = v;
                 dense[(j, i)] = v;
             }
+            assert!(tiny.factor_symmetric(&[]));
+            assert!(tiny.symmetric, "the pivot test refused it already");
+            let rhs = vec![1.0, -2.0, 0.5, 3.0];
+            let mut x = rhs.clone();
+            tiny.solve_in_place(&mut x);
+            assert!(!tiny.symmetric, "the residual test accepted it");
+            let residual = &dense * DVector::from_column_slice(&x) - DVector::from_vec(rhs);
+            assert!(residual.amax() < 1e-12, "compact={compact}: {residual}");
+            // A compact storage is compact again after a reset, and empty (a general one
+            // leaves the room for the fill to its next LU).
+            reset_symmetric_band(&mut tiny, 4, 1, compact);
+            assert_eq!(tiny.compact, compact);
+            assert!(!compact || tiny.data.iter().all(|&v| v == 0.0));
         }
-        assert!(tiny.factor_symmetric(&[]));
-        assert!(tiny.symmetric, "the pivot test refused it already");
-        let rhs = vec![1.0, -2.0, 0.5, 3.0];
-        let mut x = rhs.clone();
-        tiny.solve_in_place(&mut x);
-        assert!(!tiny.symmetric, "the residual test accepted it");
-        let residual = &dense * DVector::from_column_slice(&x) - DVector::from_vec(rhs);
-        assert!(residual.amax() < 1e-12, "{residual}");
         // The square [[0, 1, 0], [1, 2, 1], [0, 1, 3]] eliminated in the order 1, 0, 2.
         let mut square = BandLu::default();
         square.reset(3, 2, 2);
         for (i, j, v) in [(0, 1, 1.0), (1, 1, 2.0), (1, 2, 1.0), (2, 2, 3.0)] {
-            square.add(i, j, v);
-            if i != j {
-                square.add(j, i, v);
-            }
+            add_symmetric(&mut square, i, j, v);
         }
         assert!(square.factor_symmetric(&[1, 0, 2]));
         assert!(square.symmetric);
@@ -1655,40 +1826,39 @@ mod tests {
     }
 
     /// A reset after a symmetric band factorization clears only the rows' spans of the last
-    /// matrix (`BandLu::reset`): a narrower matrix assembled next in the same storage is
-    /// solved as itself, with no entry of the last one left over.
+    /// matrix (`BandLu::reset`, `BandLu::reset_symmetric`): a narrower matrix assembled next
+    /// in the same storage is solved as itself, with no entry of the last one left over.
     #[test]
     fn a_reset_clears_the_last_symmetric_matrix() {
         let (n, b) = (30, 4);
-        let mut r = rng(41);
-        let mut lu = BandLu::default();
-        lu.reserve(n, b, b);
-        for width in [b, 1] {
-            lu.reset(n, b, b);
-            let mut dense = DMatrix::zeros(n, n);
-            for i in 0..n {
-                for j in i.saturating_sub(width)..=i {
-                    let v = if i == j {
-                        (if i % 2 == 0 { 1.0 } else { -1.0 }) * (10.0 + r.gen_range(0.0..1.0))
-                    } else {
-                        r.gen_range(-1.0..1.0)
-                    };
-                    lu.add(i, j, v);
-                    dense[(i, j)] = v;
-                    if i != j {
-                        lu.add(j, i, v);
+        for compact in [false, true] {
+            let mut r = rng(41);
+            let mut lu = BandLu::default();
+            lu.reserve(n, b, b);
+            for width in [b, 1] {
+                reset_symmetric_band(&mut lu, n, b, compact);
+                let mut dense = DMatrix::zeros(n, n);
+                for i in 0..n {
+                    for j in i.saturating_sub(width)..=i {
+                        let v = if i == j {
+                            (if i % 2 == 0 { 1.0 } else { -1.0 }) * (10.0 + r.gen_range(0.0..1.0))
+                        } else {
+                            r.gen_range(-1.0..1.0)
+                        };
+                        add_symmetric(&mut lu, i, j, v);
+                        dense[(i, j)] = v;
                         dense[(j, i)] = v;
                     }
                 }
+                assert!(lu.factor_symmetric(&[]) && lu.symmetric, "width {width}");
+                let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin() + 1.0).collect();
+                let mut x = rhs.clone();
+                lu.solve_in_place(&mut x);
+                let expected = dense.clone().lu().solve(&DVector::from_vec(rhs)).unwrap();
+                let error = (DVector::from_vec(x) - &expected).amax();
+                assert!(error < 1e-12 * expected.amax(), "width {width}: {error}");
+                assert!(lu.symmetric, "width {width}: fell back");
             }
-            assert!(lu.factor_symmetric(&[]) && lu.symmetric, "width {width}");
-            let rhs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin() + 1.0).collect();
-            let mut x = rhs.clone();
-            lu.solve_in_place(&mut x);
-            let expected = dense.clone().lu().solve(&DVector::from_vec(rhs)).unwrap();
-            let error = (DVector::from_vec(x) - &expected).amax();
-            assert!(error < 1e-12 * expected.amax(), "width {width}: {error}");
-            assert!(lu.symmetric, "width {width}: fell back");
         }
     }
 
