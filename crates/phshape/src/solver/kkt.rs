@@ -39,10 +39,10 @@ const PROJECTION_REGULARIZATION: f64 = 1e-13;
 /// The smallest pivot of `A A^T`, relative to its diagonal entry, factored without the
 /// regularization (smaller: the row is nearly a combination of the earlier ones).
 const UNSHIFTED_PIVOT_FLOOR: f64 = 1e-10;
-/// A normal-equations solve whose residual is below this share of its right-hand side is
-/// not refined further: without the regularization, mostly after the first solve; with it,
-/// after one refinement step (which removes the regularization's bias, about
-/// `PROJECTION_REGULARIZATION` times the conditioning; what is left is roundoff).
+/// A regularized normal-equations solve whose residual after one refinement step (which
+/// removes the regularization's bias, about `PROJECTION_REGULARIZATION` times the
+/// conditioning) is below this share of its right-hand side is not refined further: what
+/// is left is roundoff.
 const REFINED_RESIDUAL: f64 = 1e-14;
 /// Extra bandwidth reserved when a system is first ordered: the gauge row moves with the
 /// largest coefficient pair and widens the band by a row or two, which then needs no new
@@ -347,14 +347,23 @@ impl NormalEquations {
         self.solution = y;
     }
 
-    /// `out = (A A^T)^{-1} rhs`, with up to two steps of iterative refinement that remove
-    /// the bias of the regularization wherever `A A^T` is nonsingular (the second only if
-    /// the residual after the first is above [`REFINED_RESIDUAL`]); `false` if not factored.
+    /// `out = (A A^T)^{-1} rhs`; `false` if not factored.
+    ///
+    /// Unregularized, one solve: the Cholesky factorization is backward stable, and
+    /// refinement in the same precision leaves the forward error at the conditioning times
+    /// the roundoff where it was (stop 25: 41 of the 105 solves of 20 tracked N = 100
+    /// vision frames were refined once; without, the frames take the same iterations and
+    /// 4.7 % fewer instructions). Regularized, with up to two steps of iterative refinement
+    /// that remove the bias of the regularization wherever `A A^T` is nonsingular (the
+    /// second only if the residual after the first is above [`REFINED_RESIDUAL`]).
     pub fn solve(&mut self, a: &RowWindows, rhs: &[f64], out: &mut [f64]) -> bool {
         if !self.ok {
             return false;
         }
         self.solve_once(rhs, out, false);
+        if self.shift == 0.0 {
+            return true;
+        }
         let mut residual = std::mem::take(&mut self.rows);
         let size = rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for step in 0..2 {
@@ -364,8 +373,7 @@ impl NormalEquations {
             for (res, r) in residual.iter_mut().zip(rhs) {
                 *res = r - *res;
             }
-            let refined = step > 0 || self.shift == 0.0;
-            if refined && residual.iter().all(|v| v.abs() <= REFINED_RESIDUAL * size) {
+            if step > 0 && residual.iter().all(|v| v.abs() <= REFINED_RESIDUAL * size) {
                 break;
             }
             self.solve_once(&residual, out, true);
