@@ -796,10 +796,10 @@ impl LiftedKkt {
     /// order gathers whole rows.
     fn reset_storage(&mut self) {
         let size = self.work.len();
-        if self.symmetric_order.is_empty() {
-            self.lu.reset_symmetric(size, self.bandwidth);
-        } else {
+        if self.dense_chain {
             self.lu.reset(size, self.bandwidth, self.bandwidth);
+        } else {
+            self.lu.reset_symmetric(size, self.bandwidth);
         }
     }
 
@@ -965,10 +965,10 @@ impl LiftedKkt {
         // summed once per pair of unknowns. (Column `j` of the Hessian's band holds the
         // entries `(i, j)`, `i >= j`: their transposes `(j, i)` are the upper ones, primal
         // unknowns being placed in their order.)
-        let upper = self.dense_chain;
+        let dense = self.dense_chain;
         // The dense system's order is the identity: the upper triangle's row `j` from
         // column `j` on is the band's column `j`, added whole.
-        let whole_columns = upper && !self.any_eliminated;
+        let whole_columns = dense && !self.any_eliminated;
         for j in 0..n {
             if whole_columns {
                 self.lu.add_to_row(j, j, 1.0, w.band.column(j));
@@ -1060,7 +1060,7 @@ impl LiftedKkt {
                 }
             }
         }
-        if upper {
+        if dense {
             self.lu.mirror_upper();
         }
         self.ok = size > 0 && self.lu.factor_symmetric(&self.symmetric_order);

@@ -479,9 +479,26 @@ impl SymmetricSink for SymmetricBand {
     }
 }
 
+/// The pivot of a band Cholesky column (`column[0]` of `original + shift I` after the
+/// earlier columns' updates) checked against `floor` times its entry of the matrix
+/// (`original`), and the column scaled by it; its slot then holds `1 / L_jj` and `L_.j`.
+/// `false` at a refused pivot.
+#[inline(always)]
+fn cholesky_pivot(column: &mut [f64], original: f64, shift: f64, floor: f64) -> bool {
+    let d = column[0] + shift;
+    if !(d > floor * (original + shift) && d > 0.0 && d.is_finite()) {
+        return false;
+    }
+    let inverse = 1.0 / d.sqrt();
+    column[0] = inverse;
+    for v in &mut column[1..] {
+        *v *= inverse;
+    }
+    true
+}
+
 /// Column `j` of a right-looking band Cholesky factorization (`stride` slots per column,
-/// `len` entries below the diagonal): the pivot `sqrt(a_jj + shift)`, checked against
-/// `floor` times its entry of `original + shift I`, the column scaled by it, and its outer
+/// `len` entries below the diagonal): its pivot ([`cholesky_pivot`]), then its outer
 /// product taken from the trailing columns it reaches. `false` at a refused pivot.
 #[inline(always)]
 fn cholesky_column(
@@ -493,16 +510,10 @@ fn cholesky_column(
     shift: f64,
     floor: f64,
 ) -> bool {
-    let d = data[j * stride] + shift;
-    if !(d > floor * (original[j * stride] + shift) && d > 0.0 && d.is_finite()) {
-        return false;
-    }
-    let inverse = 1.0 / d.sqrt();
     let (head, tail) = data.split_at_mut((j + 1) * stride);
     let column = &mut head[j * stride..j * stride + len + 1];
-    column[0] = inverse;
-    for v in &mut column[1..] {
-        *v *= inverse;
+    if !cholesky_pivot(column, original[j * stride], shift, floor) {
+        return false;
     }
     // A_ci -= L_cj L_ij for columns c = j + 1 ..= j + len, rows i = c ..= j + len.
     for c in 1..=len {
@@ -589,16 +600,10 @@ fn cholesky_full_columns<const S: usize>(
     floor: f64,
 ) -> bool {
     for j in 0..full {
-        let d = data[j * S] + shift;
-        if !(d > floor * (original[j * S] + shift) && d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let inverse = 1.0 / d.sqrt();
         let (head, tail) = data[j * S..(j + S) * S].split_at_mut(S);
         let column: &mut [f64; S] = head.try_into().expect("one column");
-        column[0] = inverse;
-        for v in &mut column[1..] {
-            *v *= inverse;
+        if !cholesky_pivot(column, original[j * S], shift, floor) {
+            return false;
         }
         for c in 1..S {
             let lcj = column[c];
