@@ -1613,6 +1613,41 @@ mod tests {
         assert!(stationarity(&mut normal, &a, &g) > 1e-6);
     }
 
+    /// The normal equations of rows whose windows have lengths from 1 to 31 (the products'
+    /// fixed-length loops up to 24, the general one past them) give the least-squares
+    /// multipliers of the dense algebra.
+    #[test]
+    fn normal_equations_of_every_window_length_match_the_dense_solve() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(51);
+        let n = 60;
+        let windows: Vec<(usize, usize)> = (0..31)
+            .map(|k| {
+                let len = 1 + (7 * k) % 31;
+                ((k * 13) % (n - len + 1), len)
+            })
+            .collect();
+        let mut a = RowWindows::new(n, windows);
+        for k in 0..a.nrows() {
+            for v in a.window_mut(k).1 {
+                *v = rng.gen_range(-1.0..1.0);
+            }
+        }
+        let g: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+        let mut normal = NormalEquations::default();
+        normal.factor(&a, 0);
+        assert!(normal.is_ok());
+        let mut y = vec![0.0; a.nrows()];
+        assert!(normal.multipliers(&a, &g, &mut y));
+        let dense = a.to_dense();
+        let gram = &dense * dense.transpose();
+        let expected = gram
+            .cholesky()
+            .expect("independent rows")
+            .solve(&(-(&dense * DVector::from_column_slice(&g))));
+        let error = (DVector::from_vec(y) - &expected).amax();
+        assert!(error < 1e-10 * expected.amax(), "{error}");
+    }
+
     #[test]
     fn normal_equations_project_onto_the_null_space() {
         let (_, a) = system(8, 4);
