@@ -1220,18 +1220,19 @@ impl BandLu {
             let inverse1 = 1.0 / second[0];
             // Columns j + c, c >= 2: rows j + c ..= j + len0 from column j (offsets c ..),
             // rows j + c ..= j + 1 + len1 from column j + 1 (offsets c - 1 ..). Both products
-            // go over the rows either reaches, in one pass: past its extent a column holds
+            // go over the rows the pair reaches, in one pass: past its extent a column holds
             // zeros, and `t - 0 u` is `t` (the same values as each column over its own rows,
-            // without a case for each overlap).
-            for c in 2..=len0.max(len1 + 1) {
+            // without a case for each overlap). A target column's extent grows to the pair's
+            // reach even where only one of its two entries is nonzero (stop 25: tracked
+            // frames at N = 3-200 give the same knots to the bit as with each entry's own
+            // column's reach, for 1 % fewer instructions).
+            let reach = len0.max(len1 + 1);
+            for c in 2..=reach {
                 let u0 = if c <= len0 { first[c] } else { 0.0 };
                 let u1 = if c <= len1 + 1 { second[c - 1] } else { 0.0 };
-                let reach = match (u0 != 0.0, u1 != 0.0) {
-                    (false, false) => continue,
-                    (true, false) => len0,
-                    (false, true) => len1 + 1,
-                    (true, true) => len0.max(len1 + 1),
-                };
+                if u0 == 0.0 && u1 == 0.0 {
+                    continue;
+                }
                 let extent = &mut self.extent[j + c];
                 *extent = (*extent).max(j + reach);
                 let len = reach + 1 - c;
