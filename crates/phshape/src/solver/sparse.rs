@@ -755,7 +755,8 @@ pub struct BandLu {
     n: usize,
     kl: usize,
     ku: usize,
-    /// Row `i`, columns `i - kl ..= i + ku + kl` (room for the fill of pivoting).
+    /// Row `i`, columns `i - kl ..= i + ku + kl` (room for the fill of pivoting); for a
+    /// compact symmetric matrix ([`Self::reset_symmetric`]) columns `i ..= i + kl`.
     data: Vec<f64>,
     /// The multipliers of column `k`, rows `k + 1 ..= k + kl`.
     multipliers: Vec<f64>,
@@ -823,40 +824,7 @@ const SYMMETRIC_RESIDUAL: f64 = 1e-11;
 impl BandLu {
     /// Resets to the zero `n x n` matrix with bands `kl`, `ku` (reusing the buffers).
     pub fn reset(&mut self, n: usize, kl: usize, ku: usize) {
-        let old_shape = (self.n, self.kl, self.ku);
-        self.n = n;
-        self.kl = kl.min(n.saturating_sub(1));
-        self.ku = ku.min(n.saturating_sub(1));
-        let width = self.width();
-        let same_shape =
-            old_shape == (n, self.kl, self.ku) && !self.compact && self.data.len() == n * width;
-        self.set_layout(false);
-        if same_shape && self.symmetric && self.spans.len() == n {
-            // The last factorization was the symmetric one of a band: `data` still holds
-            // that matrix, whose nonzeros lie within each row's span.
-            for (i, &(first, last)) in self.spans.iter().enumerate() {
-                let start = i * width + (first + self.kl - i);
-                self.data[start..=start + (last - first)].fill(0.0);
-            }
-        } else if same_shape {
-            // Only the band of the matrix: the room for pivoting's fill is cleared by the LU
-            // ([`Self::factor`]), which the symmetric factorization of the solver's KKT
-            // systems mostly spares (the room is a third of the storage at N = 100).
-            for i in 0..n {
-                let (first, last) = (i.saturating_sub(self.kl), (i + self.ku).min(n - 1));
-                let start = self.at(i, first);
-                self.data[start..=start + (last - first)].fill(0.0);
-            }
-        } else {
-            self.data.clear();
-            self.data.resize(n * width, 0.0);
-        }
-        // (The multipliers and pivots are all written by `factor` before they are read.)
-        self.multipliers.resize(n * self.kl, 0.0);
-        self.pivots.resize(n, 0);
-        self.extent.resize(n, 0);
-        self.ok = false;
-        self.symmetric = false;
+        self.reshape(n, kl, ku, false);
     }
 
     /// Resets to the zero symmetric `n x n` matrix with `b` sub- and super-diagonals, stored
@@ -869,28 +837,43 @@ impl BandLu {
     /// pivoting's fill): at N = 100 the lifted KKT system's is 180 kB instead of 530 kB, and
     /// the assembly writes and clears each entry once.
     pub fn reset_symmetric(&mut self, n: usize, b: usize) {
-        let b = b.min(n.saturating_sub(1));
-        let stride = b + 1;
-        let same_shape = self.compact
-            && (self.n, self.kl, self.ku) == (n, b, b)
-            && self.data.len() == n * stride;
-        if same_shape && self.symmetric && self.spans.len() == n {
-            // The last factorization was of this storage: it still holds the matrix, whose
-            // nonzeros lie within each row's span.
-            for (i, &(_, last)) in self.spans.iter().enumerate() {
-                self.data[i * stride..=i * stride + (last - i)].fill(0.0);
+        self.reshape(n, b, b, true);
+    }
+
+    /// [`Self::reset`] and [`Self::reset_symmetric`]: the zero matrix of that shape, in the
+    /// storage of that mode, clearing only what the last matrix can have written when the
+    /// shape is unchanged.
+    fn reshape(&mut self, n: usize, kl: usize, ku: usize, compact: bool) {
+        let old_shape = (self.n, self.kl, self.ku, self.compact);
+        self.n = n;
+        self.kl = kl.min(n.saturating_sub(1));
+        self.ku = ku.min(n.saturating_sub(1));
+        self.set_layout(compact);
+        let len = n * if compact { self.kl + 1 } else { self.width() };
+        let same_shape = old_shape == (n, self.kl, self.ku, compact) && self.data.len() == len;
+        if same_shape {
+            // The last symmetric factorization of a band left its matrix in place, whose
+            // nonzeros lie within each row's span; otherwise the band of the matrix. (In the
+            // general storage the room for pivoting's fill is cleared by the LU,
+            // [`Self::factor`], which the symmetric factorization of the solver's KKT systems
+            // mostly spares.) A compact row starts at its diagonal.
+            let spans = self.symmetric && self.spans.len() == n;
+            for i in 0..n {
+                let (first, last) = if spans {
+                    self.spans[i]
+                } else {
+                    (i.saturating_sub(self.kl), (i + self.ku).min(n - 1))
+                };
+                let first = if compact { i } else { first };
+                let (start, end) = (self.at(i, first), self.at(i, last));
+                self.data[start..=end].fill(0.0);
             }
-        } else if same_shape {
-            self.data.fill(0.0);
         } else {
             self.data.clear();
-            self.data.resize(n * stride, 0.0);
+            self.data.resize(len, 0.0);
         }
-        self.n = n;
-        self.kl = b;
-        self.ku = b;
-        self.set_layout(true);
-        self.multipliers.resize(n * b, 0.0);
+        // (The multipliers and pivots are all written by `factor` before they are read.)
+        self.multipliers.resize(n * self.kl, 0.0);
         self.pivots.resize(n, 0);
         self.extent.resize(n, 0);
         self.ok = false;
