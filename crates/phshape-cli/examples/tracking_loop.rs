@@ -1,33 +1,54 @@
 //! Loops of `Tracker::update` on the benchmark rod, for the figures of
 //! `docs/performance.md` that the `phshape bench` tables do not print: the mean iterations
-//! over a whole pass of the noisy frames, and the time per frame of a fixed loop (to run
+//! over a whole pass of the noisy frames, the time per frame of a fixed loop (to run
 //! against another build, alternating, or under `valgrind --tool=callgrind` for
-//! instructions).
+//! instructions), a hash of the tracked knots (for changes meant to be bit-identical), and
+//! one noisy frame's iteration history.
 //!
 //! ```text
 //! cargo run --release -p phshape-cli --example tracking_loop -- exact N SENSORS [FRAMES]
 //! cargo run --release -p phshape-cli --example tracking_loop -- noisy N SENSORS [PASSES] [SIGMA_MM] [SIGMA_DEG]
+//! cargo run --release -p phshape-cli --example tracking_loop -- hash
+//! cargo run --release -p phshape-cli --example tracking_loop -- history N SENSORS FRAME
 //! ```
 //!
 //! `SENSORS` is `vision`, `imu`, `fusion` or `p23`. `exact` alternates between the rod at
 //! 0.99 and 1.0 of its curvature (the bench's tracked frames); `noisy` cycles over the 64
 //! frames of `benchmark::noisy_frames` (1 mm and 2.5 degrees by default) after one pass to
-//! settle the tracker.
+//! settle the tracker. `hash` prints, for N = 3-200 and every sensor mix, a hash of the
+//! knots of six exact frames and of the first noisy frames (all 64 below N = 100, 16 from
+//! it), with their iterations: two builds that print the same lines track to the same bits.
+//! `history` prints the iterations of every frame of the second noisy pass and the solver's
+//! history of frame `FRAME` (0-63) in it.
 
 use anyhow::{bail, Context};
+use nalgebra::Vector3;
 use phshape::benchmark::{estimate_only, noisy_frames, rod, Sensors};
 use phshape::solver::Termination;
 use phshape::study::noise::SensorNoise;
-use phshape::Tracker;
+use phshape::{Measurements, Tracker};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: tracking_loop exact|noisy N SENSORS [COUNT] [SIGMA_MM] [SIGMA_DEG]";
+    let usage = "usage: tracking_loop exact|noisy N SENSORS [COUNT] [SIGMA_MM] [SIGMA_DEG] \
+                 | hash | history N SENSORS FRAME";
+    match args.first().map(String::as_str) {
+        Some("hash") => return hash(),
+        Some("history") if args.len() == 4 => {
+            let frame: usize = args[3].parse().context("FRAME")?;
+            return history(
+                args[1].parse().context("N")?,
+                parse_sensors(&args[2])?,
+                frame,
+            );
+        }
+        _ => {}
+    }
     if args.len() < 3 {
         bail!(usage);
     }
     let n: usize = args[1].parse().context("N")?;
-    let sensors: Sensors = args[2].parse().map_err(anyhow::Error::msg)?;
+    let sensors = parse_sensors(&args[2])?;
     let count = |default: usize| -> anyhow::Result<usize> {
         args.get(3)
             .map_or(Ok(default), |v| v.parse().context("COUNT"))
@@ -74,5 +95,86 @@ fn main() -> anyhow::Result<()> {
         start.elapsed().as_secs_f64() * 1e6 / repetitions as f64,
         iterations as f64 / repetitions as f64
     );
+    Ok(())
+}
+
+fn parse_sensors(name: &str) -> anyhow::Result<Sensors> {
+    name.parse().map_err(anyhow::Error::msg)
+}
+
+/// FNV-1a over the bits of the tracked knots after each frame, and the iterations, for
+/// every N and sensor mix.
+fn hash() -> anyhow::Result<()> {
+    let options = estimate_only();
+    for n in [3, 6, 12, 25, 50, 100, 200] {
+        for sensors in [Sensors::Vision, Sensors::Imu, Sensors::Fusion, Sensors::P23] {
+            let mut state = 0xcbf2_9ce4_8422_2325u64;
+            let mut iterations = 0;
+            let mut knots = vec![Vector3::zeros(); n + 1];
+            let mut track = |first: &Measurements, rest: &[Measurements]| -> anyhow::Result<()> {
+                let mut tracker = Tracker::new(first, &options)?;
+                for frame in rest {
+                    iterations += tracker.update(frame)?.iterations;
+                    tracker.knot_positions_mm(&mut knots);
+                    for v in knots.iter().flat_map(|p| p.iter()) {
+                        state = (state ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3);
+                    }
+                }
+                Ok(())
+            };
+            let (less, more) = (rod(n, sensors, 0.99)?, rod(n, sensors, 1.0)?);
+            let exact: Vec<Measurements> = (0..6)
+                .map(|i| {
+                    if i % 2 == 0 {
+                        more.clone()
+                    } else {
+                        less.clone()
+                    }
+                })
+                .collect();
+            track(&less, &exact)?;
+            let noisy = noisy_frames(n, sensors, &SensorNoise::gaussian(1.0, 2.5))?;
+            let count = if n >= 100 { 16 } else { noisy.len() };
+            track(&noisy[0], &noisy[1..count])?;
+            println!(
+                "N = {n:3} {:10} {state:016x} {iterations} iterations",
+                sensors.name()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The iterations of every frame of the second noisy pass, and frame `show`'s history.
+fn history(n: usize, sensors: Sensors, show: usize) -> anyhow::Result<()> {
+    let frames = noisy_frames(n, sensors, &SensorNoise::gaussian(1.0, 2.5))?;
+    let mut options = estimate_only();
+    options.solver.record_history = true;
+    let mut tracker = Tracker::new(&frames[0], &options)?;
+    for frame in &frames[1..] {
+        tracker.update(frame)?;
+    }
+    let mut counts = Vec::with_capacity(frames.len());
+    for (k, frame) in frames.iter().enumerate() {
+        counts.push(tracker.update(frame)?.iterations.to_string());
+        if k == show {
+            println!("iteration | objective | violation | optimality | radius | step | ratio | accepted | corrected | full space");
+            for (i, r) in tracker.history().iter().enumerate() {
+                println!(
+                    "{i} | {:.9e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {:.3} | {} | {} | {}",
+                    r.objective,
+                    r.violation,
+                    r.optimality,
+                    r.radius,
+                    r.step_norm,
+                    r.ratio,
+                    r.accepted,
+                    r.second_order_correction,
+                    r.full_space
+                );
+            }
+        }
+    }
+    println!("iterations per frame: {}", counts.join(" "));
     Ok(())
 }
