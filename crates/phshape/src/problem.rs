@@ -29,6 +29,11 @@ use lifted::LiftedProblem;
 /// converged no longer did).
 const GAUGE_PAIR_SHARE: f64 = 0.999;
 
+/// With the whole gauge orbit ([`Problem::has_gauge_orbit`]) the local gauge row only anchors
+/// the banded factorization, and the orbit's correction makes the step independent of it: the
+/// row stays on its pair while that pair's norm is at least this share of the largest.
+const ORBIT_ANCHOR_SHARE: f64 = 0.5;
+
 /// What one scalar constraint of the problem stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConstraintKind {
@@ -1311,9 +1316,17 @@ impl Problem for ReconstructionProblem {
         let size = |k: usize| x[4 * k..4 * k + 4].iter().map(|v| v * v).sum::<f64>();
         let count = self.layout.num_coefficients();
         let largest = (0..count).map(size).fold(0.0f64, f64::max);
-        let block = (0..count)
-            .find(|&k| size(k) >= GAUGE_PAIR_SHARE * GAUGE_PAIR_SHARE * largest)
-            .expect("at least three coefficients");
+        let last = rows.window(0).0 / 4;
+        let block = if self.has_gauge_orbit()
+            && last < count
+            && size(last) >= ORBIT_ANCHOR_SHARE * ORBIT_ANCHOR_SHARE * largest
+        {
+            last
+        } else {
+            (0..count)
+                .find(|&k| size(k) >= GAUGE_PAIR_SHARE * GAUGE_PAIR_SHARE * largest)
+                .expect("at least three coefficients")
+        };
         let v = &x[4 * block..4 * block + 4];
         rows.set_start(0, 4 * block);
         rows.window_mut(0)
