@@ -1705,4 +1705,46 @@ mod tests {
         map.gauge_orbit(&x, &mut whole);
         assert_eq!(whole, orbit);
     }
+
+    #[test]
+    fn the_orbit_anchor_stays_on_its_pair_while_the_pair_is_large() {
+        let layout = spatial(4);
+        let m = measurements(4, false, 3);
+        let exact = ReconstructionProblem::exact(layout, &m, 1.0, ALL_SENSORS);
+        let map = ReconstructionProblem::map(layout, &m, 1.0, ALL_SENSORS, &NoiseModel::default());
+        // Every pair of norm 1, except pair 2 of norm 1.2 and pair 0 of norm `first`.
+        let point = |first: f64| {
+            let mut x = vec![0.0; map.num_variables()];
+            for k in 0..layout.num_coefficients() {
+                let scale = match k {
+                    0 => first,
+                    2 => 1.2,
+                    _ => 1.0,
+                };
+                let a = nalgebra::Complex::new(0.6 * scale, 0.0);
+                let b = nalgebra::Complex::new(0.0, 0.8 * scale);
+                layout.set_coefficient(&mut x, k, a, b);
+            }
+            x
+        };
+        let anchor = |problem: &ReconstructionProblem, rows: &mut RowWindows, x: &[f64]| {
+            problem.gauge_rows(x, rows);
+            rows.window(0).0 / 4
+        };
+        for problem in [&exact, &map] {
+            let mut rows = problem.gauge_pattern();
+            // (Pair 0 under half the largest: the pattern's first pair is not kept either.)
+            assert_eq!(
+                anchor(problem, &mut rows, &point(0.3)),
+                2,
+                "the largest pair"
+            );
+            // Pair 0 grows past pair 2: the exact problem's row follows the largest pair, the
+            // orbit's anchor stays while pair 2 keeps half the largest norm ...
+            let moved = anchor(problem, &mut rows, &point(2.3));
+            assert_eq!(moved, if problem.has_gauge_orbit() { 2 } else { 0 });
+            // ... and moves once it does not.
+            assert_eq!(anchor(problem, &mut rows, &point(2.5)), 0);
+        }
+    }
 }
