@@ -265,10 +265,12 @@ mod tests {
     fn chord_steps_end_tracked_frames_where_newton_steps_do() {
         // The chord steps of each frame (`None`: not checked), and whether some frame must
         // take one.
+        // (Each frame's first step is the warm chord besides, see
+        // `warm_chords_start_tracked_frames`.)
         let cases = [
-            (3, Sensors::Vision, Some(1..=1), true),
-            (3, Sensors::P23, Some(1..=1), true),
-            (3, Sensors::Fusion, Some(0..=1), true),
+            (3, Sensors::Vision, Some(1..=2), true),
+            (3, Sensors::P23, Some(1..=2), true),
+            (3, Sensors::Fusion, Some(1..=2), true),
             (25, Sensors::Vision, None, false),
             (25, Sensors::Fusion, None, false),
         ];
@@ -300,6 +302,63 @@ mod tests {
                 "N = {n} {sensors:?}: no chord step"
             );
         }
+    }
+
+    /// A tracked frame's first step is a chord step of the last frame's factorization
+    /// (`WARM_CHORD_CONTRACTION` in `solver/trust_region.rs`): with markers it sets off the
+    /// solve at least as well as a first Newton step (exact frames at N = 3 and 25 take no
+    /// more iterations than with chord steps off, and a fifth to a third fewer
+    /// factorizations). IMUs alone at N = 100 change the Hessian's soft directions with the
+    /// data: the chord's next step is half as long as it or longer, and the next eight
+    /// frames go without it.
+    #[test]
+    fn warm_chords_start_tracked_frames() {
+        let is_chord = |t: &Tracker| t.history()[0].chord;
+        for (n, sensors) in [
+            (3, Sensors::Vision),
+            (3, Sensors::Fusion),
+            (25, Sensors::Vision),
+        ] {
+            let mut options = crate::benchmark::estimate_only();
+            options.solver.record_history = true;
+            let mut newton = options.clone();
+            newton.solver.chord_steps = false;
+            let mut factorizations = [0; 2];
+            let mut frame = 0;
+            track_side_by_side(n, sensors, [&options, &newton], |trackers, iterations| {
+                // (The tracker's construction solves the first frame from its own solution
+                // without a factorization: the first update has no warm chord.)
+                frame += 1;
+                assert!(frame == 1 || is_chord(&trackers[0]), "N = {n} {sensors:?}");
+                assert!(
+                    iterations[0] <= iterations[1],
+                    "N = {n} {sensors:?}: {iterations:?}"
+                );
+                for (count, tracker) in factorizations.iter_mut().zip(trackers) {
+                    *count += tracker.history().iter().filter(|h| !h.chord).count();
+                }
+            });
+            assert!(
+                5 * factorizations[0] <= 4 * factorizations[1],
+                "N = {n} {sensors:?}: {factorizations:?}"
+            );
+        }
+        let mut options = crate::benchmark::estimate_only();
+        options.solver.record_history = true;
+        let mut tracker = Tracker::new(&rod(100, Sensors::Imu, 0.99).unwrap(), &options).unwrap();
+        let mut chords = Vec::new();
+        for k in 0..11 {
+            let bend = if k % 2 == 0 { 1.0 } else { 0.99 };
+            let report = tracker
+                .update(&rod(100, Sensors::Imu, bend).unwrap())
+                .unwrap();
+            assert_eq!(report.termination, Termination::Converged);
+            chords.push(is_chord(&tracker));
+        }
+        let mut expected = [false; 11];
+        // (The first update has no factorization to start from.)
+        (expected[1], expected[10]) = (true, true);
+        assert_eq!(chords, expected);
     }
 
     /// Tracks the exact frames of bends 1, 0.99 and 1 (from 0.99) with two option sets:
@@ -335,8 +394,9 @@ mod tests {
     }
 
     /// Exact tracked frames take the full-space Newton step wherever the composite step was
-    /// the full Newton step (`SolverOptions::full_space_steps`), chord steps included: every
-    /// step but, at N = 25, some warm starts' first; as many iterations as the composite
+    /// the full Newton step (`SolverOptions::full_space_steps`): every step but the warm
+    /// chord, the last chord where its full-space form would leave the new rows too far
+    /// off, and at N = 25 some warm starts' first; as many iterations as the composite
     /// steps alone, the same knots.
     #[test]
     fn full_space_steps_are_the_composite_newton_steps() {
@@ -348,14 +408,24 @@ mod tests {
                 composite.solver.full_space_steps = false;
                 track_side_by_side(n, sensors, [&full, &composite], |trackers, iterations| {
                     let history = trackers[0].history();
-                    // Every step after the first is full-space; so is the first at N = 3 (at
-                    // N = 25 a warm start's first model, without the constraints' curvature,
-                    // may have a direction of negative curvature on the null space: the
-                    // composite step's check along its own direction passes it, the
-                    // inertia does not).
+                    // Every step after the first is full-space. The first is the warm chord
+                    // (composite: its full-space form would not meet the new rows), or
+                    // where that paused, full-space at N = 3 (at N = 25 a warm start's
+                    // first model, without the constraints' curvature, may have a
+                    // direction of negative curvature on the null space: the composite
+                    // step's check along its own direction passes it, the inertia does not).
                     let full_space = |h: &IterationRecord| h.accepted && h.full_space;
+                    let first = &history[0];
                     assert!(
-                        history.iter().skip(usize::from(n > 3)).all(full_space),
+                        (first.chord && first.accepted) || n > 3 || full_space(first),
+                        "N = {n} {sensors:?}: {history:?}"
+                    );
+                    let last = history.len() - 1;
+                    assert!(
+                        history[1..]
+                            .iter()
+                            .enumerate()
+                            .all(|(k, h)| full_space(h) || (k + 1 == last && h.chord)),
                         "N = {n} {sensors:?}: {history:?}"
                     );
                     assert!(trackers[1].history().iter().all(|h| !h.full_space));

@@ -136,6 +136,19 @@ const SETTLED_STEP: f64 = 0.1;
 /// See [`SETTLED_STEP`].
 const SETTLED_RATIO: f64 = 0.9;
 
+/// A warm chord (the first step of a warm start, from the last solve's factorization) has
+/// worked when the next accepted step is at most this share of it. Where the data enter
+/// the Hessian weakly (markers) it leaves less than a first Newton step does: tracked exact
+/// N = 100 vision frames' next steps are 0.004 of it (the Newton step's 0.007-0.018), as
+/// it brings the last solution's multipliers; where they enter it strongly (IMUs alone,
+/// whose direction forms move with the data) the soft directions' curvature is off, and at
+/// N = 100 the next step was 0.5-1.2 of it.
+const WARM_CHORD_CONTRACTION: f64 = 0.25;
+/// The warm starts without the warm chord after its first failure ...
+const WARM_CHORD_PAUSE: u32 = 8;
+/// ... and after many in a row.
+const WARM_CHORD_MAX_PAUSE: u32 = 1024;
+
 /// Vectors of one length, for the steps.
 #[derive(Debug)]
 struct Vectors {
@@ -189,6 +202,10 @@ pub struct SolverWorkspace {
     kkt: LiftedKkt,
     /// Whether `kkt` holds a valid factorization for the current iterate.
     kkt_factored: bool,
+    /// Warm starts left to go without the warm chord after it failed, and the length of
+    /// the last such pause ([`WARM_CHORD_CONTRACTION`]).
+    warm_chord_skip: u32,
+    warm_chord_backoff: u32,
     /// The shift `delta` of the factored KKT system's `W + delta I` (0: `W` itself).
     kkt_shift: f64,
     /// Whether this solve's problem takes the faster steps ([`Problem::shifted_newton`]:
@@ -275,6 +292,8 @@ impl SolverWorkspace {
             normal,
             kkt,
             kkt_factored: false,
+            warm_chord_skip: 0,
+            warm_chord_backoff: 0,
             kkt_shift: 0.0,
             fast_steps: false,
             short_shifted: 0,
@@ -293,6 +312,13 @@ impl SolverWorkspace {
             restoration,
             history: Vec::new(),
         }
+    }
+
+    /// The warm chord fell short: the next warm starts go without it, twice as many as
+    /// after the last failure (from [`WARM_CHORD_PAUSE`], at most [`WARM_CHORD_MAX_PAUSE`]).
+    fn warm_chord_failed(skip: &mut u32, backoff: &mut u32) {
+        *backoff = (2 * *backoff).clamp(WARM_CHORD_PAUSE, WARM_CHORD_MAX_PAUSE);
+        *skip = *backoff;
     }
 
     /// Whether the buffers fit `problem`.
@@ -893,6 +919,31 @@ pub fn solve<P: Problem>(
     // Newton step (after a step the radius cut, the next would mostly not fit either, and
     // the attempt costs a KKT solve).
     let mut try_full = options.full_space_steps;
+    // A warm start's first step is a chord step of the last solve's factorization when it
+    // left one ([`SolverOptions::warm_start`]): that system is of an iterate a last step
+    // (mostly a chord's, below the tolerances) away from this start, with the multipliers of
+    // the last problem's solution, and the new data enter its right-hand side. Its step is
+    // first order in the data's change as a Newton step is, for no Hessian and no
+    // factorization. (Its full-space form would meet the new rows only to the size of the
+    // step times the change of the rows: the composite form, projected onto them.)
+    let mut warm_chord = options.warm_start
+        && options.chord_steps
+        && restoration_steps == 0
+        && ws.kkt_factored
+        && ws.kkt_shift == 0.0;
+    if warm_chord && ws.warm_chord_skip > 0 {
+        ws.warm_chord_skip -= 1;
+        warm_chord = false;
+    }
+    if warm_chord {
+        try_full = false;
+    }
+    // This iteration's step is the warm chord; the accepted warm chord's length, until the
+    // next accepted step judges it ([`WARM_CHORD_CONTRACTION`]).
+    let mut warm_step = false;
+    let mut warm_judged: Option<f64> = None;
+    // The iterate is still the start (its models take the start Hessian).
+    let mut at_start = true;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
     let mut settled_converged = false;
     // The radius before the last step's update, and after the last update that a measurable
@@ -970,9 +1021,11 @@ pub fn solve<P: Problem>(
             let left = (violation / options.constraint_tolerance)
                 .max(optimality / (options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)));
             chord = options.chord_steps && contraction * left <= CHORD_PREDICTION;
+            warm_step = std::mem::replace(&mut warm_chord, false);
+            chord |= warm_step;
         }
         if fresh && !chord {
-            let first = iteration == restoration_steps;
+            let first = at_start;
             if first {
                 problem.start_lagrangian_hessian(
                     &ws.x,
@@ -1223,7 +1276,37 @@ pub fn solve<P: Problem>(
             fresh = true;
         }
         contraction = f64::INFINITY;
-        if accepted && ws.newton_full && !corrected && ws.kkt_shift == 0.0 && !chord {
+        // The warm chord is judged by the step after it: a solve it set off well takes a
+        // much shorter one (Newton's contraction), else the next warm starts go without.
+        if std::mem::replace(&mut warm_step, false) {
+            if accepted {
+                warm_judged = Some(step_norm);
+            } else {
+                SolverWorkspace::warm_chord_failed(
+                    &mut ws.warm_chord_skip,
+                    &mut ws.warm_chord_backoff,
+                );
+            }
+        } else if accepted {
+            if let Some(chord_norm) = warm_judged.take() {
+                if step_norm <= WARM_CHORD_CONTRACTION * chord_norm {
+                    ws.warm_chord_backoff = 0;
+                } else {
+                    SolverWorkspace::warm_chord_failed(
+                        &mut ws.warm_chord_skip,
+                        &mut ws.warm_chord_backoff,
+                    );
+                }
+            }
+        }
+        // (An accepted warm chord counts as a Newton step of this solve: its model is the
+        // last iterate's, a step away, and it sets off the same quadratic phase.)
+        if accepted
+            && ws.newton_full
+            && !corrected
+            && ws.kkt_shift == 0.0
+            && (!chord || warm_judged.is_some())
+        {
             let [older, last] = newton_steps;
             if older.is_finite() && last.is_finite() {
                 let (before, now) = (last / (older * older), step_norm / (last * last));
@@ -1242,6 +1325,7 @@ pub fn solve<P: Problem>(
             && step_norm < SETTLED_STEP * radius_before_step;
         chord = false;
         if accepted {
+            at_start = false;
             try_full = ws.newton_full && options.full_space_steps;
             // A full Newton step that barely moved the solution: the last one needed.
             let settled = options.shape_tolerance > 0.0
