@@ -113,9 +113,14 @@ const MAX_STEP_ROTATION: f64 = 1.0;
 /// exact N = 3 tracked vision frame). The prediction takes the larger constant, and
 /// Newton's constant falls as a solve settles: an exact tracked N = 3 fusion frame's chord,
 /// predicted to leave 1.4 times the tolerances, converged (stop 20). A chord that falls
-/// short is followed by a Newton step. Where the constants disagree (exact tracked frames at
-/// N >= 25, where Newton's constant grows along a solve) no chord is tried: one predicted
-/// from the last two steps alone fell short there.
+/// short is followed by a Newton step. Where Newton's constant grows along a solve (exact
+/// tracked frames at N >= 12: 0.001, 0.3, 0.8 at N = 100 vision) the prediction takes the
+/// next constant as grown as much again, `C_k^2 / C_{k-1}`: one predicted from the last two
+/// steps alone fell short there, the extrapolated one ends tracked N = 100 vision frames
+/// (after the warm chord and two Newton steps), N = 50 vision, N = 12 and 25 fusion with a
+/// chord in as many iterations (13.2 instead of 15.5 M instructions at N = 100 vision).
+/// Where it falls (the constants of a solve's first steps, far from its quadratic phase) no
+/// chord is tried.
 const CHORD_PREDICTION: f64 = 3.0;
 /// The largest linearized violation of the new rows, as a share of the constraint
 /// tolerance, that a full-space chord step may leave; above it the chord's tangential part
@@ -1312,6 +1317,9 @@ pub fn solve<P: Problem>(
                 let (before, now) = (last / (older * older), step_norm / (last * last));
                 if now <= CHORD_CONSISTENCY * before && before <= CHORD_CONSISTENCY * now {
                     contraction = before.max(now) * step_norm;
+                } else if now > before {
+                    // A growing constant, extrapolated by its last growth.
+                    contraction = (now * now / before) * step_norm;
                 }
             }
             newton_steps = [last, step_norm];
