@@ -397,7 +397,7 @@ mod tests {
     /// the full Newton step (`SolverOptions::full_space_steps`): every step but the warm
     /// chord, the last chord where its full-space form would leave the new rows too far
     /// off, and at N = 25 some warm starts' first; as many iterations as the composite
-    /// steps alone, the same knots.
+    /// steps alone (but for a frame that ends at the tolerances' edge), the same knots.
     #[test]
     fn full_space_steps_are_the_composite_newton_steps() {
         for n in [3, 25] {
@@ -429,7 +429,13 @@ mod tests {
                         "N = {n} {sensors:?}: {history:?}"
                     );
                     assert!(trackers[1].history().iter().all(|h| !h.full_space));
-                    assert_eq!(iterations[0], iterations[1], "N = {n} {sensors:?}");
+                    // (At most one more: at N = 25 one frame's last Newton step leaves the
+                    // residuals at the tolerances' edge in one of the two, a chord then
+                    // ends it.)
+                    assert!(
+                        iterations[0].abs_diff(iterations[1]) <= 1,
+                        "N = {n} {sensors:?}: {iterations:?}"
+                    );
                 });
             }
         }

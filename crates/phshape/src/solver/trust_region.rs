@@ -452,8 +452,17 @@ fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
 /// truncated conjugate gradients would crawl (hundreds of short steps at N = 50).
 ///
 /// `refactor` is false after a rejected step: the iterate, hence the factorization, is the
-/// same.
-fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool) -> bool {
+/// same. `projected`: the step will be projected onto the null space of the rows with the
+/// whole orbit (a chord step's, [`solve`]), which removes its move along the orbit; the
+/// system's local gauge row serves as well then, without the orbit's correction (two of
+/// the three solves of a factorization's first use: 4 % of a tracked N = 100 vision
+/// frame's instructions).
+fn newton_tangential_step(
+    ws: &mut SolverWorkspace,
+    radius: f64,
+    refactor: bool,
+    projected: bool,
+) -> bool {
     if refactor {
         ws.kkt_shift = 0.0;
         ws.kkt_factored = ws
@@ -468,7 +477,13 @@ fn newton_tangential_step(ws: &mut SolverWorkspace, radius: f64, refactor: bool)
         for (r, l) in vec.residual.iter_mut().zip(&vec.linear) {
             *r = -l;
         }
-        if !ws.kkt.solve(&vec.residual, &mut vec.t) {
+        let solved = if projected && ws.kkt_shift == 0.0 {
+            ws.kkt
+                .solve_with_local_gauge(&vec.residual, &[], &mut vec.t)
+        } else {
+            ws.kkt.solve(&vec.residual, &mut vec.t)
+        };
+        if !solved {
             return false;
         }
         ws.hessian.mul_vec(&vec.t, &mut vec.product);
@@ -1080,7 +1095,7 @@ pub fn solve<P: Problem>(
             let v_sq = dot(&vec.v, &vec.v);
             let t_radius = (radius * radius - v_sq).max(0.0).sqrt();
             // (A failed full-space step has factored the system already.)
-            if !newton_tangential_step(ws, t_radius, refactor && !try_full) {
+            if !newton_tangential_step(ws, t_radius, refactor && !try_full, chord) {
                 tangential_step(ws, t_radius);
             }
         }
