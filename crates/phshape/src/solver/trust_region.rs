@@ -142,12 +142,14 @@ const SETTLED_STEP: f64 = 0.1;
 const SETTLED_RATIO: f64 = 0.9;
 
 /// A warm chord (the first step of a warm start, from the last solve's factorization) has
-/// worked when the next accepted step is at most this share of it. Where the data enter
-/// the Hessian weakly (markers) it leaves less than a first Newton step does: tracked exact
-/// N = 100 vision frames' next steps are 0.004 of it (the Newton step's 0.007-0.018), as
-/// it brings the last solution's multipliers; where they enter it strongly (IMUs alone,
-/// whose direction forms move with the data) the soft directions' curvature is off, and at
-/// N = 100 the next step was 0.5-1.2 of it.
+/// worked when the next accepted step is at most this share of it and every later one
+/// shorter than the one before. Where the data enter the Hessian weakly (markers) it
+/// leaves less than a first Newton step does: tracked exact N = 100 vision frames' next
+/// steps are 0.004 of it (the Newton step's 0.007-0.018), as it brings the last solution's
+/// multipliers; where they enter it strongly (IMUs alone, whose direction forms move with
+/// the data) the soft directions' curvature is off: at N = 100 the next step was 0.5-1.2
+/// of it, at N = 200 a tenth of it and the one after six times longer (3.5 instead of 3
+/// iterations per frame, without the second rule).
 const WARM_CHORD_CONTRACTION: f64 = 0.25;
 /// The warm starts without the warm chord after its first failure ...
 const WARM_CHORD_PAUSE: u32 = 8;
@@ -211,6 +213,8 @@ pub struct SolverWorkspace {
     /// the last such pause ([`WARM_CHORD_CONTRACTION`]).
     warm_chord_skip: u32,
     warm_chord_backoff: u32,
+    /// The last solve's warm chord was accepted, and no step after it grew.
+    warm_chord_watched: bool,
     /// The shift `delta` of the factored KKT system's `W + delta I` (0: `W` itself).
     kkt_shift: f64,
     /// Whether this solve's problem takes the faster steps ([`Problem::shifted_newton`]:
@@ -299,6 +303,7 @@ impl SolverWorkspace {
             kkt_factored: false,
             warm_chord_skip: 0,
             warm_chord_backoff: 0,
+            warm_chord_watched: false,
             kkt_shift: 0.0,
             fast_steps: false,
             short_shifted: 0,
@@ -951,6 +956,10 @@ pub fn solve<P: Problem>(
         && restoration_steps == 0
         && ws.kkt_factored
         && ws.kkt_shift == 0.0;
+    if std::mem::replace(&mut ws.warm_chord_watched, false) {
+        // The last solve's warm chord set it off well to its end.
+        ws.warm_chord_backoff = 0;
+    }
     if warm_chord && ws.warm_chord_skip > 0 {
         ws.warm_chord_skip -= 1;
         warm_chord = false;
@@ -958,10 +967,11 @@ pub fn solve<P: Problem>(
     if warm_chord {
         try_full = false;
     }
-    // This iteration's step is the warm chord; the accepted warm chord's length, until the
-    // next accepted step judges it ([`WARM_CHORD_CONTRACTION`]).
+    // This iteration's step is the warm chord; after it was accepted, the last accepted
+    // step's length and whether it is the chord's, while the solve is watched
+    // ([`WARM_CHORD_CONTRACTION`]).
     let mut warm_step = false;
-    let mut warm_judged: Option<f64> = None;
+    let mut warm_watch: Option<(f64, bool)> = None;
     // The iterate is still the start (its models take the start Hessian).
     let mut at_start = true;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
@@ -1296,28 +1306,29 @@ pub fn solve<P: Problem>(
             fresh = true;
         }
         contraction = f64::INFINITY;
-        // The warm chord is judged by the step after it: a solve it set off well takes a
-        // much shorter one (Newton's contraction), else the next warm starts go without.
-        if std::mem::replace(&mut warm_step, false) {
-            if accepted {
-                warm_judged = Some(step_norm);
+        // The warm chord is judged by the steps after it: a solve it set off well takes a
+        // much shorter one next (Newton's contraction) and shorter ones after that; else
+        // the next warm starts go without it.
+        let warm_now = std::mem::replace(&mut warm_step, false);
+        let warm_accepted = warm_now && accepted;
+        let mut warm_failed = warm_now && !accepted;
+        if warm_accepted {
+            warm_watch = Some((step_norm, true));
+            ws.warm_chord_watched = true;
+        } else if let (true, Some((last, after_chord))) = (accepted, warm_watch) {
+            let limit = if after_chord {
+                WARM_CHORD_CONTRACTION * last
             } else {
-                SolverWorkspace::warm_chord_failed(
-                    &mut ws.warm_chord_skip,
-                    &mut ws.warm_chord_backoff,
-                );
+                last
+            };
+            if step_norm <= limit {
+                warm_watch = Some((step_norm, false));
+            } else {
+                (warm_watch, ws.warm_chord_watched, warm_failed) = (None, false, true);
             }
-        } else if accepted {
-            if let Some(chord_norm) = warm_judged.take() {
-                if step_norm <= WARM_CHORD_CONTRACTION * chord_norm {
-                    ws.warm_chord_backoff = 0;
-                } else {
-                    SolverWorkspace::warm_chord_failed(
-                        &mut ws.warm_chord_skip,
-                        &mut ws.warm_chord_backoff,
-                    );
-                }
-            }
+        }
+        if warm_failed {
+            SolverWorkspace::warm_chord_failed(&mut ws.warm_chord_skip, &mut ws.warm_chord_backoff);
         }
         // (An accepted warm chord counts as a Newton step of this solve: its model is the
         // last iterate's, a step away, and it sets off the same quadratic phase.)
@@ -1325,7 +1336,7 @@ pub fn solve<P: Problem>(
             && ws.newton_full
             && !corrected
             && ws.kkt_shift == 0.0
-            && (!chord || warm_judged.is_some())
+            && (!chord || warm_accepted)
         {
             let [older, last] = newton_steps;
             if older.is_finite() && last.is_finite() {
