@@ -308,9 +308,9 @@ mod tests {
     /// (`WARM_CHORD_CONTRACTION` in `solver/trust_region.rs`): with markers it sets off the
     /// solve at least as well as a first Newton step (exact frames at N = 3 and 25 take no
     /// more iterations than with chord steps off, and a fifth to a third fewer
-    /// factorizations). IMUs alone at N = 100 change the Hessian's soft directions with the
-    /// data: the chord's next step is half as long as it or longer, and the next eight
-    /// frames go without it.
+    /// factorizations). IMUs alone at N = 100 and 200 change the Hessian's soft directions
+    /// with the data: the chord's next step is half as long as it or longer (N = 100), or a
+    /// later step grows again (N = 200), and the next eight frames go without it.
     #[test]
     fn warm_chords_start_tracked_frames() {
         let is_chord = |t: &Tracker| t.history()[0].chord;
@@ -345,20 +345,25 @@ mod tests {
         }
         let mut options = crate::benchmark::estimate_only();
         options.solver.record_history = true;
-        let mut tracker = Tracker::new(&rod(100, Sensors::Imu, 0.99).unwrap(), &options).unwrap();
-        let mut chords = Vec::new();
-        for k in 0..11 {
-            let bend = if k % 2 == 0 { 1.0 } else { 0.99 };
-            let report = tracker
-                .update(&rod(100, Sensors::Imu, bend).unwrap())
-                .unwrap();
-            assert_eq!(report.termination, Termination::Converged);
-            chords.push(is_chord(&tracker));
+        for n in [100, 200] {
+            let mut tracker = Tracker::new(&rod(n, Sensors::Imu, 0.99).unwrap(), &options).unwrap();
+            let (mut chords, mut iterations) = (Vec::new(), 0);
+            for k in 0..11 {
+                let bend = if k % 2 == 0 { 1.0 } else { 0.99 };
+                let report = tracker
+                    .update(&rod(n, Sensors::Imu, bend).unwrap())
+                    .unwrap();
+                assert_eq!(report.termination, Termination::Converged);
+                iterations += report.iterations;
+                chords.push(is_chord(&tracker));
+            }
+            let mut expected = [false; 11];
+            // (The first update has no factorization to start from.)
+            (expected[1], expected[10]) = (true, true);
+            assert_eq!(chords, expected, "N = {n}");
+            // Three Newton iterations a frame, and two more for each failed chord at most.
+            assert!(iterations <= 3 * 11 + 4, "N = {n}: {iterations}");
         }
-        let mut expected = [false; 11];
-        // (The first update has no factorization to start from.)
-        (expected[1], expected[10]) = (true, true);
-        assert_eq!(chords, expected);
     }
 
     /// Tracks the exact frames of bends 1, 0.99 and 1 (from 0.99) with two option sets:
