@@ -156,6 +156,42 @@ const WARM_CHORD_PAUSE: u32 = 8;
 /// ... and after many in a row.
 const WARM_CHORD_MAX_PAUSE: u32 = 1024;
 
+/// A workspace's record of its warm chords ([`WARM_CHORD_CONTRACTION`]).
+#[derive(Debug, Default)]
+struct WarmChord {
+    /// Warm starts left to go without the warm chord, and the length of the last pause.
+    skip: u32,
+    pause: u32,
+    /// The last solve's warm chord was accepted, and no step after it grew.
+    held: bool,
+}
+
+impl WarmChord {
+    /// Whether a warm start takes the warm chord, `possible` when there is a factorization to
+    /// take it from (a paused chord counts down).
+    fn take(&mut self, possible: bool) -> bool {
+        if std::mem::replace(&mut self.held, false) {
+            self.pause = 0;
+        }
+        if !possible {
+            return false;
+        }
+        if self.skip > 0 {
+            self.skip -= 1;
+            return false;
+        }
+        true
+    }
+
+    /// The warm chord fell short: the next warm starts go without it, twice as many as
+    /// after the last failure (from [`WARM_CHORD_PAUSE`], at most [`WARM_CHORD_MAX_PAUSE`]).
+    fn failed(&mut self) {
+        self.held = false;
+        self.pause = (2 * self.pause).clamp(WARM_CHORD_PAUSE, WARM_CHORD_MAX_PAUSE);
+        self.skip = self.pause;
+    }
+}
+
 /// Vectors of one length, for the steps.
 #[derive(Debug)]
 struct Vectors {
@@ -209,12 +245,7 @@ pub struct SolverWorkspace {
     kkt: LiftedKkt,
     /// Whether `kkt` holds a valid factorization for the current iterate.
     kkt_factored: bool,
-    /// Warm starts left to go without the warm chord after it failed, and the length of
-    /// the last such pause ([`WARM_CHORD_CONTRACTION`]).
-    warm_chord_skip: u32,
-    warm_chord_backoff: u32,
-    /// The last solve's warm chord was accepted, and no step after it grew.
-    warm_chord_watched: bool,
+    warm_chord: WarmChord,
     /// The shift `delta` of the factored KKT system's `W + delta I` (0: `W` itself).
     kkt_shift: f64,
     /// Whether this solve's problem takes the faster steps ([`Problem::shifted_newton`]:
@@ -301,9 +332,7 @@ impl SolverWorkspace {
             normal,
             kkt,
             kkt_factored: false,
-            warm_chord_skip: 0,
-            warm_chord_backoff: 0,
-            warm_chord_watched: false,
+            warm_chord: WarmChord::default(),
             kkt_shift: 0.0,
             fast_steps: false,
             short_shifted: 0,
@@ -322,13 +351,6 @@ impl SolverWorkspace {
             restoration,
             history: Vec::new(),
         }
-    }
-
-    /// The warm chord fell short: the next warm starts go without it, twice as many as
-    /// after the last failure (from [`WARM_CHORD_PAUSE`], at most [`WARM_CHORD_MAX_PAUSE`]).
-    fn warm_chord_failed(skip: &mut u32, backoff: &mut u32) {
-        *backoff = (2 * *backoff).clamp(WARM_CHORD_PAUSE, WARM_CHORD_MAX_PAUSE);
-        *skip = *backoff;
     }
 
     /// Whether the buffers fit `problem`.
@@ -951,27 +973,20 @@ pub fn solve<P: Problem>(
     // first order in the data's change as a Newton step is, for no Hessian and no
     // factorization. (Its full-space form would meet the new rows only to the size of the
     // step times the change of the rows: the composite form, projected onto them.)
-    let mut warm_chord = options.warm_start
-        && options.chord_steps
-        && restoration_steps == 0
-        && ws.kkt_factored
-        && ws.kkt_shift == 0.0;
-    if std::mem::replace(&mut ws.warm_chord_watched, false) {
-        // The last solve's warm chord set it off well to its end.
-        ws.warm_chord_backoff = 0;
-    }
-    if warm_chord && ws.warm_chord_skip > 0 {
-        ws.warm_chord_skip -= 1;
-        warm_chord = false;
-    }
+    let mut warm_chord = ws.warm_chord.take(
+        options.warm_start
+            && options.chord_steps
+            && restoration_steps == 0
+            && ws.kkt_factored
+            && ws.kkt_shift == 0.0,
+    );
     if warm_chord {
         try_full = false;
     }
-    // This iteration's step is the warm chord; after it was accepted, the last accepted
-    // step's length and whether it is the chord's, while the solve is watched
-    // ([`WARM_CHORD_CONTRACTION`]).
+    // This iteration's step is the warm chord; after it was accepted, the longest next
+    // step that keeps it in good standing ([`WARM_CHORD_CONTRACTION`]).
     let mut warm_step = false;
-    let mut warm_watch: Option<(f64, bool)> = None;
+    let mut warm_watch: Option<f64> = None;
     // The iterate is still the start (its models take the start Hessian).
     let mut at_start = true;
     // The last accepted step met the shape tolerance ([`SolverOptions::shape_tolerance`]).
@@ -1055,8 +1070,7 @@ pub fn solve<P: Problem>(
             chord |= warm_step;
         }
         if fresh && !chord {
-            let first = at_start;
-            if first {
+            if at_start {
                 problem.start_lagrangian_hessian(
                     &ws.x,
                     &ws.multipliers,
@@ -1068,7 +1082,7 @@ pub fn solve<P: Problem>(
             }
             // From a nearby problem's solution the first gradient is the change of the data,
             // not a position on the retraction's curve: that model leaves the term out.
-            if !(options.warm_start && first) {
+            if !(options.warm_start && at_start) {
                 problem.add_retraction_curvature(&ws.x, &ws.lagrangian_gradient, &mut ws.hessian);
             }
         }
@@ -1311,24 +1325,14 @@ pub fn solve<P: Problem>(
         // the next warm starts go without it.
         let warm_now = std::mem::replace(&mut warm_step, false);
         let warm_accepted = warm_now && accepted;
-        let mut warm_failed = warm_now && !accepted;
         if warm_accepted {
-            warm_watch = Some((step_norm, true));
-            ws.warm_chord_watched = true;
-        } else if let (true, Some((last, after_chord))) = (accepted, warm_watch) {
-            let limit = if after_chord {
-                WARM_CHORD_CONTRACTION * last
-            } else {
-                last
-            };
-            if step_norm <= limit {
-                warm_watch = Some((step_norm, false));
-            } else {
-                (warm_watch, ws.warm_chord_watched, warm_failed) = (None, false, true);
-            }
-        }
-        if warm_failed {
-            SolverWorkspace::warm_chord_failed(&mut ws.warm_chord_skip, &mut ws.warm_chord_backoff);
+            warm_watch = Some(WARM_CHORD_CONTRACTION * step_norm);
+            ws.warm_chord.held = true;
+        } else if warm_now || (accepted && warm_watch.is_some_and(|limit| step_norm > limit)) {
+            warm_watch = None;
+            ws.warm_chord.failed();
+        } else if accepted && warm_watch.is_some() {
+            warm_watch = Some(step_norm);
         }
         // (An accepted warm chord counts as a Newton step of this solve: its model is the
         // last iterate's, a step away, and it sets off the same quadratic phase.)
