@@ -8,6 +8,7 @@
 //! ```text
 //! cargo run --release -p phshape-cli --example tracking_loop -- exact N SENSORS [FRAMES]
 //! cargo run --release -p phshape-cli --example tracking_loop -- noisy N SENSORS [PASSES] [SIGMA_MM] [SIGMA_DEG]
+//! cargo run --release -p phshape-cli --example tracking_loop -- noisy-sum
 //! cargo run --release -p phshape-cli --example tracking_loop -- hash
 //! cargo run --release -p phshape-cli --example tracking_loop -- history N SENSORS FRAME
 //! ```
@@ -15,7 +16,10 @@
 //! `SENSORS` is `vision`, `imu`, `fusion` or `p23`. `exact` alternates between the rod at
 //! 0.99 and 1.0 of its curvature (the bench's tracked frames); `noisy` cycles over the 64
 //! frames of `benchmark::noisy_frames` (1 mm and 2.5 degrees by default) after one pass to
-//! settle the tracker. `hash` prints, for N = 3-200 and every sensor mix, a hash of the
+//! settle the tracker. `noisy-sum` prints the mean iterations of one noisy pass for N = 25,
+//! 50, 100, 200, the vision, fusion and IMU mixes and the noise levels (1 mm, 2.5 deg),
+//! (2 mm, 5 deg), (0.5 mm, 1.25 deg), and their sum (the 36-pass sum of
+//! `docs/performance.md`). `hash` prints, for N = 3-200 and every sensor mix, a hash of the
 //! knots of six exact frames and of the first noisy frames (all 64 below N = 100, 16 from
 //! it), with their iterations: two builds that print the same lines track to the same bits.
 //! `history` prints the iterations of every frame of the second noisy pass and the solver's
@@ -31,9 +35,10 @@ use phshape::{Measurements, Tracker};
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let usage = "usage: tracking_loop exact|noisy N SENSORS [COUNT] [SIGMA_MM] [SIGMA_DEG] \
-                 | hash | history N SENSORS FRAME";
+                 | noisy-sum | hash | history N SENSORS FRAME";
     match args.first().map(String::as_str) {
         Some("hash") => return hash(),
+        Some("noisy-sum") => return noisy_sum(),
         Some("history") if args.len() == 4 => {
             let frame: usize = args[3].parse().context("FRAME")?;
             return history(
@@ -53,7 +58,6 @@ fn main() -> anyhow::Result<()> {
         args.get(3)
             .map_or(Ok(default), |v| v.parse().context("COUNT"))
     };
-    let options = estimate_only();
     let (frames, repetitions) = match args[0].as_str() {
         "exact" => (
             vec![rod(n, sensors, 0.99)?, rod(n, sensors, 1.0)?],
@@ -71,30 +75,70 @@ fn main() -> anyhow::Result<()> {
         }
         _ => bail!(usage),
     };
-    let mut tracker = Tracker::new(&frames[0], &options)?;
-    if args[0] == "noisy" {
+    let run = track(&frames, args[0] == "noisy", repetitions)?;
+    println!(
+        "{:.1} us/frame, {:.2} iterations/frame, {} of {repetitions} not converged",
+        run.seconds * 1e6 / repetitions as f64,
+        run.iterations as f64 / repetitions as f64,
+        run.not_converged
+    );
+    Ok(())
+}
+
+/// What a loop of tracked frames took.
+struct Run {
+    seconds: f64,
+    iterations: usize,
+    not_converged: usize,
+}
+
+/// `repetitions` tracked frames cycling over `frames`: noisy passes after one pass to settle
+/// the tracker, from the first frame; exact frames from the second (the tracker starts at
+/// the first bend, so the first update goes to the other).
+fn track(frames: &[Measurements], noisy: bool, repetitions: usize) -> anyhow::Result<Run> {
+    let mut tracker = Tracker::new(&frames[0], &estimate_only())?;
+    if noisy {
         for frame in &frames[1..] {
             tracker.update(frame)?;
         }
     }
-    // Exact frames start from the tracker's own frame, so the first update goes to the other
-    // bend; noisy passes start at the first frame again.
-    let first = usize::from(args[0] == "exact");
+    let first = usize::from(!noisy);
     let start = std::time::Instant::now();
     let (mut iterations, mut not_converged) = (0, 0);
     for i in 0..repetitions {
-        let frame = &frames[(i + first) % frames.len()];
-        let report = tracker.update(frame)?;
+        let report = tracker.update(&frames[(i + first) % frames.len()])?;
         iterations += report.iterations;
         if report.termination != Termination::Converged {
             not_converged += 1;
         }
     }
-    println!(
-        "{:.1} us/frame, {:.2} iterations/frame, {not_converged} of {repetitions} not converged",
-        start.elapsed().as_secs_f64() * 1e6 / repetitions as f64,
-        iterations as f64 / repetitions as f64
-    );
+    Ok(Run {
+        seconds: start.elapsed().as_secs_f64(),
+        iterations,
+        not_converged,
+    })
+}
+
+/// The mean iterations of one noisy pass for each size, mix and noise level, and their sum.
+fn noisy_sum() -> anyhow::Result<()> {
+    let (mut sum, mut not_converged) = (0.0, 0);
+    for n in [25, 50, 100, 200] {
+        for sensors in [Sensors::Vision, Sensors::Fusion, Sensors::Imu] {
+            for (sigma_mm, sigma_deg) in [(1.0, 2.5), (2.0, 5.0), (0.5, 1.25)] {
+                let frames = noisy_frames(n, sensors, &SensorNoise::gaussian(sigma_mm, sigma_deg))?;
+                let run = track(&frames, true, frames.len())?;
+                let mean = run.iterations as f64 / frames.len() as f64;
+                println!(
+                    "N = {n:3} {:10} {sigma_mm} mm {sigma_deg} deg: {mean:.2} iterations/frame, {} not converged",
+                    sensors.name(),
+                    run.not_converged
+                );
+                sum += mean;
+                not_converged += run.not_converged;
+            }
+        }
+    }
+    println!("sum {sum:.2}, {not_converged} frames not converged");
     Ok(())
 }
 
