@@ -1090,6 +1090,28 @@ impl ReconstructionProblem {
     }
 }
 
+/// `i (a, b)` of a coefficient pair `(Re a, Im a, Re b, Im b)`: the direction in which its
+/// phase turns.
+fn phase_direction(v: &[f64]) -> [f64; 4] {
+    [-v[1], v[0], -v[3], v[2]]
+}
+
+/// The angle by which the step `s` turns the phase of the pair `v`: its component along
+/// [`phase_direction`] over `|v|^2` (0 for a zero pair).
+fn phase_of_step(v: &[f64], s: &[f64]) -> f64 {
+    let norm_sq: f64 = v.iter().map(|c| c * c).sum();
+    if norm_sq > 0.0 {
+        phase_direction(v)
+            .iter()
+            .zip(s)
+            .map(|(o, s)| o * s)
+            .sum::<f64>()
+            / norm_sq
+    } else {
+        0.0
+    }
+}
+
 impl Problem for ReconstructionProblem {
     fn num_variables(&self) -> usize {
         self.layout.num_variables()
@@ -1254,14 +1276,8 @@ impl Problem for ReconstructionProblem {
             .zip(x.chunks_exact(4))
             .zip(d.chunks_exact(4))
         {
-            let norm_sq: f64 = v.iter().map(|c| c * c).sum();
-            // i (a, b) = (-Im a, Re a, -Im b, Re b).
-            let orbit = [-v[1], v[0], -v[3], v[2]];
-            let theta = if norm_sq > 0.0 {
-                orbit.iter().zip(s).map(|(o, s)| o * s).sum::<f64>() / norm_sq
-            } else {
-                0.0
-            };
+            let orbit = phase_direction(v);
+            let theta = phase_of_step(v, s);
             largest = largest.max(theta.abs());
             let (c, sn) = (theta.cos(), theta.sin());
             for i in 0..4 {
@@ -1269,6 +1285,33 @@ impl Problem for ReconstructionProblem {
             }
         }
         largest
+    }
+
+    /// Each coefficient pair's part of `v` turned by its pair's phase in [`Self::retract`]:
+    /// the constraints and the objective depend on the pairs' phases only through their
+    /// differences (the whole orbit is the gauge), so a Jacobian at `x` serves the trial
+    /// point with its pairs' columns turned the same way. Most of a noisy frame's step turns
+    /// the pairs by up to a radian with differences of a few hundredths, and a correction
+    /// solved with `x`'s rows and added unturned missed by the turn (`docs/performance.md`,
+    /// stop 27).
+    fn transport(&self, x: &[f64], d: &[f64], v: &mut [f64]) {
+        if self.branch_sensitive || self.layout.mode == Mode::Planar {
+            return;
+        }
+        for ((w, p), s) in v
+            .chunks_exact_mut(4)
+            .zip(x.chunks_exact(4))
+            .zip(d.chunks_exact(4))
+        {
+            let theta = phase_of_step(p, s);
+            if theta != 0.0 {
+                let (c, sn) = (theta.cos(), theta.sin());
+                let turned = phase_direction(w);
+                for (w, t) in w.iter_mut().zip(turned) {
+                    *w = c * *w + sn * t;
+                }
+            }
+        }
     }
 
     /// The phase rotation's term ([`Self::add_retraction_curvature_to`]), where

@@ -450,6 +450,19 @@ impl Problem for LiftedProblem {
         largest
     }
 
+    /// The coefficient problem's transport on the coefficient blocks (the positions move on
+    /// a straight line).
+    fn transport(&self, y: &[f64], d: &[f64], v: &mut [f64]) {
+        let s = &mut *self.scratch.borrow_mut();
+        self.coefficients(y, &mut s.x);
+        self.coefficients(d, &mut s.step);
+        self.coefficients(v, &mut s.retracted);
+        self.inner.transport(&s.x, &s.step, &mut s.retracted);
+        for (&w, &i) in s.retracted.iter().zip(&self.to_y) {
+            v[i] = w;
+        }
+    }
+
     /// The coefficient problem's term, on the coefficient blocks (the positions move on a
     /// straight line).
     fn add_retraction_curvature(
@@ -549,6 +562,47 @@ mod tests {
 
     /// The lifted problem has the coefficient problem's minimizer and length multipliers,
     /// and reaches it in fewer iterations, on noisy markers with an occluded one.
+    /// The constraints depend on the coefficient pairs' phases only through their
+    /// differences: where every pair turns by one angle (the gauge), the lifted constraints
+    /// keep their values, and their Jacobian there gives a transported direction what the
+    /// start's Jacobian gives the direction itself. Untransported, it misses by the turn.
+    #[test]
+    fn transported_directions_meet_the_turned_jacobian() {
+        let m = rod(6, Sensors::Fusion, 1.0).unwrap();
+        let lifted = LiftedProblem::new(problem(&m, &NoiseModel::default()));
+        let (n, rows) = (lifted.num_variables(), lifted.num_constraints());
+        let y: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin() + 0.3).collect();
+        let mut orbit = vec![0.0; n];
+        lifted.gauge_orbit(&y, &mut orbit);
+        let d: Vec<f64> = orbit.iter().map(|o| 0.8 * o).collect();
+        let mut turned = vec![0.0; n];
+        assert!((lifted.retract(&y, &d, &mut turned) - 0.8).abs() < 1e-12);
+        let (mut before, mut after) = (vec![0.0; rows], vec![0.0; rows]);
+        lifted.constraints(&y, &mut before);
+        lifted.constraints(&turned, &mut after);
+        let gap = |a: &[f64], b: &[f64]| {
+            a.iter()
+                .zip(b)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!(gap(&before, &after) < 1e-12, "{}", gap(&before, &after));
+        let product = |at: &[f64], v: &[f64]| {
+            let mut jacobian = lifted.jacobian_pattern();
+            lifted.constraint_jacobian(at, &mut jacobian);
+            let mut out = vec![0.0; rows];
+            jacobian.mul_vec(v, &mut out);
+            out
+        };
+        let v: Vec<f64> = (0..n).map(|i| (i as f64 * 1.3).cos()).collect();
+        let mut carried = v.clone();
+        lifted.transport(&y, &d, &mut carried);
+        let start = product(&y, &v);
+        let scale = start.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(gap(&start, &product(&turned, &carried)) < 1e-12 * scale);
+        assert!(gap(&start, &product(&turned, &v)) > 0.1 * scale);
+    }
+
     #[test]
     fn lifting_keeps_the_minimizer_and_cuts_the_iterations() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);

@@ -122,6 +122,11 @@ pub trait Problem {
         }
         0.0
     }
+    /// Carries `v`, a direction at `x` (a correction solved with `x`'s Jacobian), to the
+    /// trial point of the step `d` ([`Problem::retract`]), in place: where the retraction
+    /// rotates parts of `x`, the same rotations of `v`'s parts. Default: unchanged (for
+    /// `x + d`).
+    fn transport(&self, _x: &[f64], _d: &[f64], _v: &mut [f64]) {}
     /// Adds to `hessian` the second-order term that [`Problem::retract`]'s curve adds to the
     /// Lagrangian, given its gradient `G` at `x`: for `R(x, d) = x + d + e(d)` with
     /// `e = O(|d|^2)`, `L(R(x, d)) = L(x + d) + G . e(d) + O(|d|^3)`, the term `G . e(d)`

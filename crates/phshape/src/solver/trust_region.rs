@@ -1235,7 +1235,9 @@ pub fn solve<P: Problem>(
         // rejected step, or (problems that take the faster steps) one too poor to grow the
         // radius: the constraints' curvature is what the linear model misses. Kept if it
         // improves the ratio; a rejected step's is repeated (with the same factorization)
-        // while the violation keeps halving.
+        // while the violation keeps halving. Each correction is solved with this iterate's
+        // rows and carried to the trial point ([`Problem::transport`]: a noisy frame's steps
+        // turn the coefficient pairs by up to a radian, and the rows turn with them).
         let poor = ws.fast_steps && ratio < EAGER_GROWTH_RATIO;
         if (ratio < ACCEPT_RATIO || poor) && m > 0 && trial_merit.is_finite() {
             let corrections = if ws.fast_steps && ratio < ACCEPT_RATIO {
@@ -1255,6 +1257,7 @@ pub fn solve<P: Problem>(
                     &mut vec.residual,
                     &mut ws.row_scratch,
                 );
+                problem.transport(&ws.x, &vec.d, &mut vec.residual);
                 for (p, c) in point.iter_mut().zip(&vec.residual) {
                     *p += c;
                 }
