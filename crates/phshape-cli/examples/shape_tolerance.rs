@@ -1,7 +1,7 @@
 //! A strict tracker and one with a shape tolerance on the same noisy frames
 //! (`phshape::benchmark::noisy_frames`, twice over): iterations and time per frame, frames
 //! that did not converge, and how far the tolerant tracker's knots stray from the strict
-//! one's. The numbers of `docs/performance.md` on the shape tolerance come from it.
+//! one's. The numbers of `docs/performance-history.md` on the shape tolerance come from it.
 //!
 //! ```text
 //! cargo run --release -p phshape-cli --example shape_tolerance -- N vision|imu|fusion|p23 TOLERANCE_MM

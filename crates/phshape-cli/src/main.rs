@@ -66,7 +66,7 @@ struct EstimateArgs {
     /// The estimate alone, without its posterior and sensor tests: the fastest solve (40-67 % less time at three segments: phshape bench, phshape track), but no std_mm and no sensors in the output.
     #[arg(long, conflicts_with = "reject_outliers")]
     no_uncertainty: bool,
-    /// Stop iterating once a Newton step moves no knot by more than this, mm (0: iterate to the solver's tolerances). With noisy sensors 0.01 mm saves 16-19 % of the iterations at 25-100 segments and keeps the knots within 0.02 mm of the fully converged ones (docs/performance.md); for control loops.
+    /// Stop iterating once a Newton step moves no knot by more than this, mm (0: iterate to the solver's tolerances). With noisy sensors 0.01 mm saves 16-19 % of the iterations at 25-100 segments and keeps the knots within 0.02 mm of the fully converged ones (docs/performance-history.md); for control loops.
     #[arg(long, value_name = "MM", default_value_t = 0.0)]
     shape_tolerance_mm: f64,
 }

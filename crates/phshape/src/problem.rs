@@ -1054,7 +1054,7 @@ impl ReconstructionProblem {
     /// `-(G . v) / |v|^4 psi psi^T` on each pair's block, `G` the Lagrangian's gradient. It
     /// vanishes at a KKT point; away from one it is what the straight-line model misses
     /// along the phases (with it, noisy tracked frames at N = 100 took 30-45 % fewer
-    /// iterations: `docs/performance.md`).
+    /// iterations: `docs/performance-history.md`).
     pub(crate) fn add_retraction_curvature_to(
         &self,
         x: &[f64],
@@ -1238,7 +1238,7 @@ impl Problem for ReconstructionProblem {
 
     /// The whole orbit `i (a_k, b_k)` for the noise-aware problem (only lengths hard): its
     /// steps then never drift along the gauge, which halved the iterations of vision-only
-    /// and fusion solves at N >= 12 (`docs/performance.md`). The exact problem keeps the
+    /// and fusion solves at N >= 12 (`docs/performance-history.md`). The exact problem keeps the
     /// local gauge row: its measurement constraints have several solution branches, the path
     /// decides which one a solve reaches, and with the whole orbit one public case
     /// (spatial_two_plane P234) reached a branch of five times the bending energy.
@@ -1292,7 +1292,7 @@ impl Problem for ReconstructionProblem {
     /// differences (the whole orbit is the gauge), so a Jacobian at `x` serves the trial
     /// point with its pairs' columns turned the same way. Most of a noisy frame's step turns
     /// the pairs by up to a radian with differences of a few hundredths, and a correction
-    /// solved with `x`'s rows and added unturned missed by the turn (`docs/performance.md`,
+    /// solved with `x`'s rows and added unturned missed by the turn (`docs/performance-history.md`,
     /// stop 27).
     fn transport(&self, x: &[f64], d: &[f64], v: &mut [f64]) {
         if self.branch_sensitive || self.layout.mode == Mode::Planar {

@@ -74,7 +74,7 @@ pub struct ReconstructOptions {
     /// shape hardly depends on (the prior's parametrization of the curve), and the last
     /// iterations of a tracked frame move the knots by hundredths of a millimetre: 0.01 mm
     /// saves 16-19 % of them at N = 25-100, the knots within 0.02 mm of the
-    /// converged ones (`docs/performance.md`). Applies to the estimate's solves, not to the
+    /// converged ones (`docs/performance-history.md`). Applies to the estimate's solves, not to the
     /// refits of the sensor tests.
     pub shape_tolerance_mm: f64,
 }
@@ -439,7 +439,7 @@ fn fit(
     // estimate the initial guess along those tangents itself. The estimate's markers move
     // the knots by about the noise from any such start, and its solve from the guess took
     // as many iterations as the seed's and its own together, or fewer (cold N = 3 vision 9
-    // -> 8, fusion 7 -> 6, P23 6 -> 5; `docs/performance.md`).
+    // -> 8, fusion 7 -> 6, P23 6 -> 5; `docs/performance-history.md`).
     let tangents_only = Selection {
         positions: false,
         tangents: true,

@@ -4,11 +4,11 @@
 //! Lifting pays from four markers on. On exact markers it holds warm starts at 4-5
 //! iterations for every N, where the coefficient form needed 10 at N = 12 and 53 at N = 100;
 //! on noisy markers (1 mm, frame to frame) it needed about half the coefficient form's
-//! iterations when it was introduced (`docs/performance.md`). An iteration costs more: the
+//! iterations when it was introduced (`docs/performance-history.md`). An iteration costs more: the
 //! positions are eliminated from the Newton-KKT system ([`crate::solver::Hessian::diagonal`]),
 //! which leaves a band a little wider than the coefficient form's lifted chain, and with
 //! three markers or fewer the coefficient form adds its chain densely to a KKT system of
-//! order `n + m` (24 at N = 3), which no lifted form matches (`docs/performance.md`).
+//! order `n + m` (24 at N = 3), which no lifted form matches (`docs/performance-history.md`).
 
 use super::{LiftedProblem, ReconstructionProblem};
 use crate::solver::{self, IterationRecord, Problem, SolverOptions, SolverReport, SolverWorkspace};

@@ -15,7 +15,7 @@
 //! constraints, which the SQP follows with its merit function (violations weighed by the
 //! multipliers, not by `1 / sigma^2`) and its second-order correction: on exact markers
 //! 4-5 iterations at every N, on noisy ones about half the coefficient form's
-//! (`docs/performance.md`). The minimizers are the same: at a feasible `y` both
+//! (`docs/performance-history.md`). The minimizers are the same: at a feasible `y` both
 //! objectives agree, the length multipliers too, and the links' multipliers are the
 //! weighted suffix sums of the marker residuals.
 //!
@@ -396,7 +396,7 @@ impl Problem for LiftedProblem {
     // (zero links' multipliers, or those of the previous frame's residuals; zero length
     // multipliers on a warm start) took exact tracked frames at N = 12-50 from 4 to 3
     // iterations, but noisy ones at N = 200 from 27 to 32-41, and cold starts at N = 6-100
-    // one to three more (`docs/performance.md`).
+    // one to three more (`docs/performance-history.md`).
 
     fn num_gauge_rows(&self) -> usize {
         self.inner.num_gauge_rows()

@@ -525,7 +525,7 @@ const ELIMINATED: usize = usize::MAX;
 /// coefficient pair: two columns later they follow it, and the factor's profile shrinks.
 /// A tracked frame's instructions: N = 100 vision 27.76 -> 26.42 M, N = 12 fusion with a
 /// marker occluded -2.5 %; delays of 1.5 to 3 columns give the same order, 1 column and 5
-/// cost more (`docs/performance.md`, stop 23).
+/// cost more (`docs/performance-history.md`, stop 23).
 const ROW_DELAY: usize = 2;
 
 /// Where one value of a row's window goes in the assembled system ([`LiftedKkt`]'s plans).
@@ -1537,7 +1537,8 @@ mod tests {
                 }
             }
         }
-        // (Printed for `docs/performance.md`: `cargo test -p phshape --lib inertia -- --nocapture`.)
+        // (Printed for `docs/performance-history.md`:
+        // `cargo test -p phshape --lib inertia -- --nocapture`.)
         eprintln!("{seen_true} certified, {seen_false} refused, {unknown} unknown");
         assert!(
             seen_true >= 20 && seen_false >= 20 && unknown <= 20,

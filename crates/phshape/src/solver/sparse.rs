@@ -1027,7 +1027,7 @@ impl BandLu {
     /// Each elimination touches row `k`'s columns up to its last nonzero one (its extent,
     /// grown by the fill), not the whole room the band keeps for pivoting's fill: rows of a
     /// KKT system end at different columns and rarely need a swap (a sixth less time for
-    /// the lifted vision frame at N = 100: `docs/performance.md`).
+    /// the lifted vision frame at N = 100: `docs/performance-history.md`).
     pub fn factor(&mut self) -> bool {
         self.expand_compact();
         self.symmetric = false;

@@ -84,7 +84,7 @@ const REJECTED_SHRINK: f64 = 0.25;
 /// step (as after a rejection) cost them the iterations to grow it back: with a half,
 /// noisy vision frames at N = 50-200 take 5-8 % fewer iterations at the default noise
 /// (N = 100: 18.9 -> 17.5; N = 25 3 % more), fusion 0-7 % fewer; at twice the noise vision
-/// 1-7 %, at half of it 0-4 % (`docs/performance.md`, stop 24).
+/// 1-7 %, at half of it 0-4 % (`docs/performance-history.md`, stop 24).
 const POOR_STEP_SHRINK: f64 = 0.5;
 /// The smallest share of the cold radius `1 + |x|_inf` a warm start begins with.
 const WARM_RADIUS_FLOOR: f64 = 1e-3;
@@ -98,7 +98,7 @@ const SOC_STEPS: usize = 3;
 /// rotation is periodic. A step that turns further is scaled back to it. Noisy frames at
 /// N = 100 asked for turns of 2-18 radians on their first steps, which the ratio then
 /// rejected; with the cut noisy tracked frames take 2-20 % fewer iterations at N = 25-200
-/// (`docs/performance.md`).
+/// (`docs/performance-history.md`).
 const MAX_STEP_ROTATION: f64 = 1.0;
 
 /// A chord step (the last Hessian and KKT factorization reused at the next iterate) is
@@ -136,7 +136,7 @@ const CHORD_CONSISTENCY: f64 = 3.0;
 /// each factorization's three solves): the two steps differ by a move along the gauge,
 /// which changes no shape, and the orbit's use, keeping long steps from drifting along it,
 /// is past. Tracked N = 100 vision frames: 26.4 -> 24.7 M instructions, the same
-/// iterations (`docs/performance.md`, stop 23).
+/// iterations (`docs/performance-history.md`, stop 23).
 const SETTLED_STEP: f64 = 0.1;
 /// See [`SETTLED_STEP`].
 const SETTLED_RATIO: f64 = 0.9;
