@@ -560,8 +560,6 @@ mod tests {
         assert!(check.max_error() < 1e-7, "{check:?}");
     }
 
-    /// The lifted problem has the coefficient problem's minimizer and length multipliers,
-    /// and reaches it in fewer iterations, on noisy markers with an occluded one.
     /// The constraints depend on the coefficient pairs' phases only through their
     /// differences: where every pair turns by one angle (the gauge), the lifted constraints
     /// keep their values, and their Jacobian there gives a transported direction what the
@@ -603,6 +601,8 @@ mod tests {
         assert!(gap(&start, &product(&turned, &v)) > 0.1 * scale);
     }
 
+    /// The lifted problem has the coefficient problem's minimizer and length multipliers,
+    /// and reaches it in fewer iterations, on noisy markers with an occluded one.
     #[test]
     fn lifting_keeps_the_minimizer_and_cuts_the_iterations() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
