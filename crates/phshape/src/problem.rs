@@ -7,7 +7,7 @@
 
 use crate::constraints::{
     bending_energy, curve_energy_terms, direction_coefficients, displacement_and_gradients,
-    displacement_between_knots, elastic_energy_nodes, knot_direction, segment_length,
+    displacement_between_knots, elastic_energy_nodes, knot_direction, pair_twist, segment_length,
     set_closed_forms, ElasticNode,
 };
 use crate::layout::{Layout, Mode};
@@ -85,6 +85,8 @@ struct Templates {
     lengths: Vec<LocalQuadratic>,
     displacements: Vec<[LocalQuadratic; 3]>,
     energy: Vec<LocalQuadratic>,
+    /// The twist of every pair with the next ([`pair_twist`]; empty for the planar model).
+    twist: Vec<LocalQuadratic>,
 }
 
 impl Templates {
@@ -100,6 +102,12 @@ impl Templates {
                 .map(|i| displacement_between_knots(layout, i - 1, i))
                 .collect(),
             energy: segments.map(|i| bending_energy(layout, i)).collect(),
+            twist: match layout.mode {
+                Mode::Planar => Vec::new(),
+                Mode::Spatial => (0..=layout.num_segments)
+                    .map(|k| pair_twist(layout, k))
+                    .collect(),
+            },
         }
     }
 
@@ -222,6 +230,16 @@ pub struct NoiseModel {
     pub energy_weight: f64,
     /// Which bending energy.
     pub energy: Energy,
+    /// Weight `mu` of the twist prior `(mu N / 2) sum_{k=0..N} tau_k^2`, with
+    /// `tau_k = Im(conj(a_k) a_{k+1} + conj(b_k) b_{k+1})` the twist between neighbouring
+    /// coefficient pairs ([`crate::constraints::pair_twist`]), in the units of the whitened
+    /// residuals; `0` leaves it out. For pairs of unit norm (the scaled units) `tau_k` is the
+    /// phase step between them, so the sum is a discrete `(mu L / 2) integral (dphi/ds)^2 ds`
+    /// of the phase's rate along the backbone, the same for every `N`. The spatial model's
+    /// pairs can turn by a phase ramp that hardly changes the curve, and without this term
+    /// noisy frames spent most of their iterations turning them (`docs/noise-aware.md`, "The
+    /// twist prior"). Real coefficients (planar curves) have no twist.
+    pub twist_weight: f64,
     /// Segment length noise, mm: `None` keeps every length hard (an inextensible backbone);
     /// `Some(sigma)` makes each length an estimate around its nominal value (extensible
     /// segments), the nominal length a residual like any sensor.
@@ -229,7 +247,8 @@ pub struct NoiseModel {
 }
 
 impl Default for NoiseModel {
-    /// 1 mm markers, 2.5 degree IMUs (the BNO055 of the paper), energy weight 10.
+    /// 1 mm markers, 2.5 degree IMUs (the BNO055 of the paper), energy weight 10, twist
+    /// weight 1.
     ///
     /// The energy is a Gaussian prior on the coefficients whose one hyperparameter, the
     /// weight, was chosen for noisy data (`docs/noise-aware.md`): under the paper's noise with
@@ -245,6 +264,7 @@ impl Default for NoiseModel {
             sigma_tangent_deg: 2.5,
             energy_weight: 10.0,
             energy: Energy::Coefficients,
+            twist_weight: 1.0,
             sigma_length_mm: None,
         }
     }
@@ -569,6 +589,11 @@ pub(crate) struct ReconstructionProblem {
     /// ([`Energy::Elastic`]; empty otherwise).
     elastic: Vec<ElasticNode>,
     elastic_weight: f64,
+    /// The twist prior's forms and weight ([`NoiseModel::twist_weight`]; empty for the exact
+    /// estimator and the planar model). Apart from the residuals: it is a prior, not a
+    /// sensor, and its Hessian depends on `x` where theirs (IMUs only) may not.
+    twist: Vec<LocalQuadratic>,
+    twist_weight: f64,
     residuals: Vec<Residual>,
     markers: Markers,
     constraints: Vec<LocalQuadratic>,
@@ -662,6 +687,8 @@ impl ReconstructionProblem {
             energy_weight: 1.0,
             elastic: Vec::new(),
             elastic_weight: 0.0,
+            twist: Vec::new(),
+            twist_weight: 0.0,
             residuals: Vec::new(),
             markers: Markers::empty(layout),
             constraints,
@@ -733,6 +760,10 @@ impl ReconstructionProblem {
                     }
                 }
             }
+        }
+        if noise.twist_weight > 0.0 {
+            problem.twist = Templates::of(layout).twist.clone();
+            problem.twist_weight = noise.twist_weight * layout.num_segments as f64;
         }
         let axes = match layout.mode {
             Mode::Planar => 2,
@@ -952,6 +983,12 @@ impl ReconstructionProblem {
         } else {
             self.add_local_objective_terms(x, sink, curvature);
         }
+        for q in &self.twist {
+            q.add_gradient_outer_product(x, self.twist_weight, sink);
+            if curvature {
+                q.add_hessian(self.twist_weight * q.value(x), sink);
+            }
+        }
     }
 
     /// Sizes [`ConstantHessian`]'s band for this problem (its constructors' last step).
@@ -1085,6 +1122,7 @@ impl ReconstructionProblem {
     fn band_forms(&self) -> impl Iterator<Item = &LocalQuadratic> {
         self.energy
             .iter()
+            .chain(&self.twist)
             .chain(self.residuals.iter().map(|r| &r.form))
             .chain(&self.constraints)
     }
@@ -1124,6 +1162,7 @@ impl Problem for ReconstructionProblem {
     fn objective(&self, x: &[f64]) -> f64 {
         self.energy_weight * self.bending_energy(x)
             + self.elastic_weight * self.elastic.iter().map(|e| e.value(x)).sum::<f64>()
+            + 0.5 * self.twist_weight * self.twist.iter().map(|q| q.value(x).powi(2)).sum::<f64>()
             + self
                 .residuals
                 .iter()
@@ -1140,6 +1179,9 @@ impl Problem for ReconstructionProblem {
         }
         for e in &self.elastic {
             e.add_gradient(x, self.elastic_weight, gradient);
+        }
+        for q in &self.twist {
+            q.add_gradient(x, self.twist_weight * q.value(x), gradient);
         }
         for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient(x, r.weight * r.form.value(x), gradient);
@@ -1660,6 +1702,7 @@ mod tests {
     fn noise_aware_derivatives_match_finite_differences() {
         for (mode, planar) in [(Mode::Spatial, false), (Mode::Planar, true)] {
             for (sigma_length_mm, energy) in [
+                (None, Energy::Coefficients),
                 (None, Energy::Curve),
                 (Some(2.0), Energy::Curve),
                 (None, Energy::Elastic),
@@ -1674,6 +1717,8 @@ mod tests {
                     sigma_tangent_deg: 3.0,
                     energy_weight: 0.7,
                     energy,
+                    // (The twist prior's derivatives are checked with the rest.)
+                    twist_weight: 2.5,
                     sigma_length_mm,
                 };
                 let problem = ReconstructionProblem::map(layout, &m, 1.1, ALL_SENSORS, &noise);

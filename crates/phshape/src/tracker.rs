@@ -205,6 +205,21 @@ mod tests {
     use super::*;
     use crate::benchmark::{rod, Sensors};
     use crate::solver::IterationRecord;
+    use crate::NoiseModel;
+
+    /// The estimate without the twist prior ([`NoiseModel::twist_weight`] 0): the solver
+    /// mechanisms that the soft twist of the coefficient pairs exercised (a chord predicted
+    /// from Newton constants that agree, the warm chord's pause, a composite chord off the
+    /// new rows) are tested on that problem, which shows them on the benchmark's frames.
+    fn untwisted() -> ReconstructOptions {
+        ReconstructOptions {
+            estimator: Estimator::NoiseAware(NoiseModel {
+                twist_weight: 0.0,
+                ..NoiseModel::default()
+            }),
+            ..crate::benchmark::estimate_only()
+        }
+    }
 
     #[test]
     fn tracking_matches_a_fresh_reconstruction_of_each_frame() {
@@ -275,7 +290,7 @@ mod tests {
             (25, Sensors::Fusion, None, false),
         ];
         for (n, sensors, expected_chords, some_chord) in cases {
-            let mut chord = crate::benchmark::estimate_only();
+            let mut chord = untwisted();
             chord.solver.record_history = true;
             let mut newton = chord.clone();
             newton.solver.chord_steps = false;
@@ -308,9 +323,10 @@ mod tests {
     /// (`WARM_CHORD_CONTRACTION` in `solver/trust_region.rs`): with markers it sets off the
     /// solve at least as well as a first Newton step (exact frames at N = 3 and 25 take no
     /// more iterations than with chord steps off, and a fifth to a third fewer
-    /// factorizations). IMUs alone at N = 100 and 200 change the Hessian's soft directions
-    /// with the data: the chord's next step is half as long as it or longer (N = 100), or a
-    /// later step grows again (N = 200), and the next eight frames go without it.
+    /// factorizations). Without the twist prior, IMUs alone at N = 100 and 200 change the
+    /// Hessian's soft directions (the pairs' phase ramp) with the data: the chord's next step
+    /// is half as long as it or longer (N = 100), or a later step grows again (N = 200), and
+    /// the next eight frames go without it. With the prior the chord holds on every frame.
     #[test]
     fn warm_chords_start_tracked_frames() {
         let is_chord = |t: &Tracker| t.history()[0].chord;
@@ -343,10 +359,18 @@ mod tests {
                 "N = {n} {sensors:?}: {factorizations:?}"
             );
         }
+        let mut untwisted = untwisted();
+        untwisted.solver.record_history = true;
         let mut options = crate::benchmark::estimate_only();
         options.solver.record_history = true;
-        for n in [100, 200] {
-            let mut tracker = Tracker::new(&rod(n, Sensors::Imu, 0.99).unwrap(), &options).unwrap();
+        for (n, options) in [
+            (100, &untwisted),
+            (200, &untwisted),
+            (100, &options),
+            (200, &options),
+        ] {
+            let twisted = options.estimator == crate::benchmark::estimate_only().estimator;
+            let mut tracker = Tracker::new(&rod(n, Sensors::Imu, 0.99).unwrap(), options).unwrap();
             let (mut chords, mut iterations) = (Vec::new(), 0);
             for k in 0..11 {
                 let bend = if k % 2 == 0 { 1.0 } else { 0.99 };
@@ -357,10 +381,11 @@ mod tests {
                 iterations += report.iterations;
                 chords.push(is_chord(&tracker));
             }
-            let mut expected = [false; 11];
             // (The first update has no factorization to start from.)
+            let mut expected = [twisted; 11];
+            expected[0] = false;
             (expected[1], expected[10]) = (true, true);
-            assert_eq!(chords, expected, "N = {n}");
+            assert_eq!(chords, expected, "N = {n}, twist prior {twisted}");
             // Three Newton iterations a frame, and two more for each failed chord at most.
             assert!(iterations <= 3 * 11 + 4, "N = {n}: {iterations}");
         }
@@ -453,7 +478,7 @@ mod tests {
     /// iterations as with composite steps alone.
     #[test]
     fn a_chord_step_off_the_new_constraints_is_the_composite_one() {
-        let mut options = crate::benchmark::estimate_only();
+        let mut options = untwisted();
         options.solver.record_history = true;
         let mut composite = options.clone();
         composite.solver.full_space_steps = false;

@@ -13,6 +13,7 @@ mod elastic_energy;
 mod energy;
 mod length;
 mod tangent;
+mod twist;
 
 pub(crate) use closed_form::{displacement_and_gradients, ClosedForm, SegmentPart};
 pub use curve_energy::curve_energy_terms;
@@ -23,6 +24,7 @@ pub use energy::bending_energy;
 pub use length::segment_length;
 pub(crate) use tangent::direction_coefficients;
 pub use tangent::{knot_direction, knot_hodograph};
+pub use twist::pair_twist;
 
 use crate::layout::{Component, Layout};
 use crate::quadratic::LocalQuadratic;
