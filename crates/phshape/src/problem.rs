@@ -7,8 +7,8 @@
 
 use crate::constraints::{
     bending_energy, curve_energy_terms, direction_coefficients, displacement_and_gradients,
-    displacement_between_knots, elastic_energy_nodes, knot_direction, pair_twist, segment_length,
-    set_closed_forms, ElasticNode,
+    displacement_between_knots, elastic_energy_nodes, knot_direction, segment_length,
+    set_closed_forms, ElasticNode, TwistPrior,
 };
 use crate::layout::{Layout, Mode};
 use crate::measurements::Measurements;
@@ -85,8 +85,6 @@ struct Templates {
     lengths: Vec<LocalQuadratic>,
     displacements: Vec<[LocalQuadratic; 3]>,
     energy: Vec<LocalQuadratic>,
-    /// The twist of every pair with the next ([`pair_twist`]; empty for the planar model).
-    twist: Vec<LocalQuadratic>,
 }
 
 impl Templates {
@@ -102,12 +100,6 @@ impl Templates {
                 .map(|i| displacement_between_knots(layout, i - 1, i))
                 .collect(),
             energy: segments.map(|i| bending_energy(layout, i)).collect(),
-            twist: match layout.mode {
-                Mode::Planar => Vec::new(),
-                Mode::Spatial => (0..=layout.num_segments)
-                    .map(|k| pair_twist(layout, k))
-                    .collect(),
-            },
         }
     }
 
@@ -589,11 +581,10 @@ pub(crate) struct ReconstructionProblem {
     /// ([`Energy::Elastic`]; empty otherwise).
     elastic: Vec<ElasticNode>,
     elastic_weight: f64,
-    /// The twist prior's forms and weight ([`NoiseModel::twist_weight`]; empty for the exact
-    /// estimator and the planar model). Apart from the residuals: it is a prior, not a
-    /// sensor, and its Hessian depends on `x` where theirs (IMUs only) may not.
-    twist: Vec<LocalQuadratic>,
-    twist_weight: f64,
+    /// The twist prior ([`NoiseModel::twist_weight`]; `None` for the exact estimator and the
+    /// planar model). Apart from the residuals: it is a prior, not a sensor, and its Hessian
+    /// depends on `x` where theirs (IMUs only) may not.
+    twist: Option<TwistPrior>,
     residuals: Vec<Residual>,
     markers: Markers,
     constraints: Vec<LocalQuadratic>,
@@ -687,8 +678,7 @@ impl ReconstructionProblem {
             energy_weight: 1.0,
             elastic: Vec::new(),
             elastic_weight: 0.0,
-            twist: Vec::new(),
-            twist_weight: 0.0,
+            twist: None,
             residuals: Vec::new(),
             markers: Markers::empty(layout),
             constraints,
@@ -762,8 +752,8 @@ impl ReconstructionProblem {
             }
         }
         if noise.twist_weight > 0.0 {
-            problem.twist = Templates::of(layout).twist.clone();
-            problem.twist_weight = noise.twist_weight * layout.num_segments as f64;
+            problem.twist =
+                TwistPrior::new(layout, noise.twist_weight * layout.num_segments as f64);
         }
         let axes = match layout.mode {
             Mode::Planar => 2,
@@ -983,11 +973,8 @@ impl ReconstructionProblem {
         } else {
             self.add_local_objective_terms(x, sink, curvature);
         }
-        for q in &self.twist {
-            q.add_gradient_outer_product(x, self.twist_weight, sink);
-            if curvature {
-                q.add_hessian(self.twist_weight * q.value(x), sink);
-            }
+        if let Some(twist) = &self.twist {
+            twist.add_hessian(x, sink, curvature);
         }
     }
 
@@ -1122,7 +1109,6 @@ impl ReconstructionProblem {
     fn band_forms(&self) -> impl Iterator<Item = &LocalQuadratic> {
         self.energy
             .iter()
-            .chain(&self.twist)
             .chain(self.residuals.iter().map(|r| &r.form))
             .chain(&self.constraints)
     }
@@ -1162,7 +1148,7 @@ impl Problem for ReconstructionProblem {
     fn objective(&self, x: &[f64]) -> f64 {
         self.energy_weight * self.bending_energy(x)
             + self.elastic_weight * self.elastic.iter().map(|e| e.value(x)).sum::<f64>()
-            + 0.5 * self.twist_weight * self.twist.iter().map(|q| q.value(x).powi(2)).sum::<f64>()
+            + self.twist.as_ref().map_or(0.0, |t| t.value(x))
             + self
                 .residuals
                 .iter()
@@ -1180,8 +1166,8 @@ impl Problem for ReconstructionProblem {
         for e in &self.elastic {
             e.add_gradient(x, self.elastic_weight, gradient);
         }
-        for q in &self.twist {
-            q.add_gradient(x, self.twist_weight * q.value(x), gradient);
+        if let Some(twist) = &self.twist {
+            twist.add_gradient(x, gradient);
         }
         for r in self.residuals.iter().filter(|r| r.active) {
             r.form.add_gradient(x, r.weight * r.form.value(x), gradient);

@@ -25,6 +25,7 @@ pub use length::segment_length;
 pub(crate) use tangent::direction_coefficients;
 pub use tangent::{knot_direction, knot_hodograph};
 pub use twist::pair_twist;
+pub(crate) use twist::TwistPrior;
 
 use crate::layout::{Component, Layout};
 use crate::quadratic::LocalQuadratic;
