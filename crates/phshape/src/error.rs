@@ -76,6 +76,17 @@ pub enum Error {
         /// What differs: `"segment lengths"`, `"seen markers"` or `"measured tangents"`.
         what: &'static str,
     },
+    /// A parameter of the noise model that cannot weigh anything (NaN, infinite, or out of
+    /// its range).
+    #[error("noise model: {what} = {value} is not {expected}")]
+    InvalidNoiseModel {
+        /// The field, as in [`crate::NoiseModel`].
+        what: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
     /// The tracker was asked for an estimator it does not run.
     #[error(
         "the tracker runs the noise-aware estimate only; reconstruct each frame for the exact one"

@@ -238,6 +238,42 @@ pub struct NoiseModel {
     pub sigma_length_mm: Option<f64>,
 }
 
+impl NoiseModel {
+    /// `Err` naming the first field that cannot weigh anything: the sigmas (markers, IMUs,
+    /// and extensible lengths when set) and the energy weight must be positive and finite,
+    /// the twist weight finite and not negative.
+    pub fn validate(&self) -> Result<(), crate::Error> {
+        const POSITIVE: &str = "a positive finite number";
+        let checks = [
+            ("sigma_position_mm", self.sigma_position_mm, POSITIVE),
+            ("sigma_tangent_deg", self.sigma_tangent_deg, POSITIVE),
+            ("energy_weight", self.energy_weight, POSITIVE),
+            (
+                "sigma_length_mm",
+                self.sigma_length_mm.unwrap_or(1.0),
+                POSITIVE,
+            ),
+            (
+                "twist_weight",
+                self.twist_weight,
+                "a finite number of at least 0",
+            ),
+        ];
+        for (what, value, expected) in checks {
+            let valid =
+                value.is_finite() && (value > 0.0 || (what == "twist_weight" && value == 0.0));
+            if !valid {
+                return Err(crate::Error::InvalidNoiseModel {
+                    what,
+                    value,
+                    expected,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for NoiseModel {
     /// 1 mm markers, 2.5 degree IMUs (the BNO055 of the paper), energy weight 10, twist
     /// weight 1.

@@ -326,14 +326,16 @@ fn run_stage(
 /// consecutive seen knots and the direction of every measured tangent are hard constraints,
 /// and the bending energy of eq. 13 is minimized. With [`Estimator::NoiseAware`] (the
 /// default) only the lengths are hard; every seen marker (its position relative to the anchor)
-/// and every tangent is a residual weighted by its noise, with eq. 13 as the prior.
+/// and every tangent is a residual weighted by its noise, with eq. 13 and the twist of the
+/// coefficient pairs as the prior ([`NoiseModel`]).
 ///
 /// The start follows the measured tangents, or tangents estimated at the anchor and the seen
 /// knots: for exact constraints the tangent-only solution, for the noise-aware estimate the
 /// initial guess along them; without either, the robust Appendix A/B guess.
 /// Solutions with loops are rejected in favour of other branches (see `docs/method-notes.md`).
 ///
-/// `Err` for input that cannot be posed (see [`Error`]); a solve that does not converge or
+/// `Err` for input that cannot be posed (see [`Error`]), or a noise model that cannot weigh it
+/// ([`NoiseModel::validate`]); a solve that does not converge or
 /// constraints that cannot be met come back as `Ok` with the [`Status`] saying so.
 pub fn reconstruct(
     measurements: &Measurements,
@@ -796,6 +798,9 @@ fn reconstruct_with_start(
     previous: Option<&PhSpline>,
 ) -> Result<Reconstruction, Error> {
     let started = Instant::now();
+    if let Estimator::NoiseAware(noise) = &options.estimator {
+        noise.validate()?;
+    }
     let m = measurements;
     let exact = options.estimator == Estimator::Exact;
     let mut current = fit(m, options, previous)?;

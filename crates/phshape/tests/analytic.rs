@@ -5,7 +5,8 @@ use nalgebra::{Complex, Rotation3, Unit, Vector3};
 use phshape::constraints::bending_energy;
 use phshape::layout::{Layout, Mode};
 use phshape::{
-    reconstruct, Error, Estimator, Measurements, ModeChoice, PhSpline, ReconstructOptions, Status,
+    reconstruct, Error, Estimator, Measurements, ModeChoice, NoiseModel, PhSpline,
+    ReconstructOptions, Status,
 };
 
 /// Exact constraints: these tests check that every measurement is met to tolerance.
@@ -341,6 +342,77 @@ fn invalid_input_gives_typed_errors_naming_the_place() {
             ..
         })
     ));
+}
+
+#[test]
+fn a_noise_model_that_cannot_weigh_is_rejected_by_name() {
+    let m = sampled(arc(300.0, 1.0), 300.0, 3);
+    let with = |noise: NoiseModel| ReconstructOptions {
+        estimator: Estimator::NoiseAware(noise),
+        ..ReconstructOptions::default()
+    };
+    let bad = [
+        (
+            "sigma_position_mm",
+            NoiseModel {
+                sigma_position_mm: 0.0,
+                ..NoiseModel::default()
+            },
+        ),
+        (
+            "sigma_tangent_deg",
+            NoiseModel {
+                sigma_tangent_deg: f64::NAN,
+                ..NoiseModel::default()
+            },
+        ),
+        (
+            "energy_weight",
+            NoiseModel {
+                energy_weight: -1.0,
+                ..NoiseModel::default()
+            },
+        ),
+        (
+            "sigma_length_mm",
+            NoiseModel {
+                sigma_length_mm: Some(f64::INFINITY),
+                ..NoiseModel::default()
+            },
+        ),
+        (
+            "twist_weight",
+            NoiseModel {
+                twist_weight: -0.5,
+                ..NoiseModel::default()
+            },
+        ),
+        (
+            "twist_weight",
+            NoiseModel {
+                twist_weight: f64::NAN,
+                ..NoiseModel::default()
+            },
+        ),
+    ];
+    for (field, noise) in bad {
+        let err = reconstruct(&m, &with(noise)).unwrap_err();
+        assert!(
+            matches!(err, Error::InvalidNoiseModel { what, .. } if what == field),
+            "{field}: {err}"
+        );
+        assert!(err.to_string().contains(field), "{err}");
+        assert!(phshape::Tracker::new(&m, &with(noise)).is_err(), "{field}");
+    }
+    // No twist prior at all is a valid choice.
+    let untwisted = NoiseModel {
+        twist_weight: 0.0,
+        ..NoiseModel::default()
+    };
+    assert_eq!(
+        reconstruct(&m, &with(untwisted)).unwrap().report.status,
+        Status::Converged
+    );
 }
 
 #[test]
