@@ -202,10 +202,10 @@ fn history(n: usize, sensors: Sensors, show: usize) -> anyhow::Result<()> {
     for (k, frame) in frames.iter().enumerate() {
         counts.push(tracker.update(frame)?.iterations.to_string());
         if k == show {
-            println!("iteration | objective | violation | optimality | radius | step | ratio | accepted | corrected | full space");
+            println!("iteration | objective | violation | optimality | radius | step | ratio | accepted | corrected | full space | chord");
             for (i, r) in tracker.history().iter().enumerate() {
                 println!(
-                    "{i} | {:.9e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {:.3} | {} | {} | {}",
+                    "{i} | {:.9e} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {:.3} | {} | {} | {} | {}",
                     r.objective,
                     r.violation,
                     r.optimality,
@@ -214,7 +214,8 @@ fn history(n: usize, sensors: Sensors, show: usize) -> anyhow::Result<()> {
                     r.ratio,
                     r.accepted,
                     r.second_order_correction,
-                    r.full_space
+                    r.full_space,
+                    r.chord
                 );
             }
         }
