@@ -243,30 +243,28 @@ impl NoiseModel {
     /// and extensible lengths when set) and the energy weight must be positive and finite,
     /// the twist weight finite and not negative.
     pub fn validate(&self) -> Result<(), crate::Error> {
-        const POSITIVE: &str = "a positive finite number";
+        // (field, value, whether 0 is allowed)
         let checks = [
-            ("sigma_position_mm", self.sigma_position_mm, POSITIVE),
-            ("sigma_tangent_deg", self.sigma_tangent_deg, POSITIVE),
-            ("energy_weight", self.energy_weight, POSITIVE),
+            ("sigma_position_mm", self.sigma_position_mm, false),
+            ("sigma_tangent_deg", self.sigma_tangent_deg, false),
+            ("energy_weight", self.energy_weight, false),
             (
                 "sigma_length_mm",
                 self.sigma_length_mm.unwrap_or(1.0),
-                POSITIVE,
+                false,
             ),
-            (
-                "twist_weight",
-                self.twist_weight,
-                "a finite number of at least 0",
-            ),
+            ("twist_weight", self.twist_weight, true),
         ];
-        for (what, value, expected) in checks {
-            let valid =
-                value.is_finite() && (value > 0.0 || (what == "twist_weight" && value == 0.0));
-            if !valid {
+        for (what, value, zero_allowed) in checks {
+            if !(value.is_finite() && (value > 0.0 || (zero_allowed && value == 0.0))) {
                 return Err(crate::Error::InvalidNoiseModel {
                     what,
                     value,
-                    expected,
+                    expected: if zero_allowed {
+                        "a finite number of at least 0"
+                    } else {
+                        "a positive finite number"
+                    },
                 });
             }
         }
