@@ -7,9 +7,9 @@
 //! `phi_k = k omega` is nearly a gauge too: on a fine chain neighbouring pairs are nearly
 //! equal, so it changes the curve only to second order in `omega` and eq. 13 (second
 //! differences) only to fourth. The coefficients of a noisy estimate then carry a phase
-//! field that the data decide through those weak terms: between two noisy frames it moved by
-//! up to 3 radians, and the solver spent most of its iterations turning the pairs after the
-//! shape had settled (`docs/performance-history.md`, stop 28). For pairs of norm `r`,
+//! field that the data decide through those weak terms: from one noisy frame's solution to
+//! the next it moved by up to 2.3 radians, and the solver spent most of its iterations
+//! turning the pairs after the shape had settled (`docs/performance-history.md`, stop 28). For pairs of norm `r`,
 //! `tau_k = r^2 sin(phi_{k+1} - phi_k)` to first order: its square pins the ramp at first
 //! order, and it vanishes on real coefficients (every planar curve), so it leaves a planar
 //! shape's estimate alone.
