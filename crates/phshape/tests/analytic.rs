@@ -351,51 +351,20 @@ fn a_noise_model_that_cannot_weigh_is_rejected_by_name() {
         estimator: Estimator::NoiseAware(noise),
         ..ReconstructOptions::default()
     };
-    let bad = [
-        (
-            "sigma_position_mm",
-            NoiseModel {
-                sigma_position_mm: 0.0,
-                ..NoiseModel::default()
-            },
-        ),
-        (
-            "sigma_tangent_deg",
-            NoiseModel {
-                sigma_tangent_deg: f64::NAN,
-                ..NoiseModel::default()
-            },
-        ),
-        (
-            "energy_weight",
-            NoiseModel {
-                energy_weight: -1.0,
-                ..NoiseModel::default()
-            },
-        ),
-        (
-            "sigma_length_mm",
-            NoiseModel {
-                sigma_length_mm: Some(f64::INFINITY),
-                ..NoiseModel::default()
-            },
-        ),
-        (
-            "twist_weight",
-            NoiseModel {
-                twist_weight: -0.5,
-                ..NoiseModel::default()
-            },
-        ),
-        (
-            "twist_weight",
-            NoiseModel {
-                twist_weight: f64::NAN,
-                ..NoiseModel::default()
-            },
-        ),
+    type Spoil = fn(&mut NoiseModel);
+    let bad: [(&str, Spoil); 6] = [
+        ("sigma_position_mm", |n| n.sigma_position_mm = 0.0),
+        ("sigma_tangent_deg", |n| n.sigma_tangent_deg = f64::NAN),
+        ("energy_weight", |n| n.energy_weight = -1.0),
+        ("sigma_length_mm", |n| {
+            n.sigma_length_mm = Some(f64::INFINITY)
+        }),
+        ("twist_weight", |n| n.twist_weight = -0.5),
+        ("twist_weight", |n| n.twist_weight = f64::NAN),
     ];
-    for (field, noise) in bad {
+    for (field, spoil) in bad {
+        let mut noise = NoiseModel::default();
+        spoil(&mut noise);
         let err = reconstruct(&m, &with(noise)).unwrap_err();
         assert!(
             matches!(err, Error::InvalidNoiseModel { what, .. } if what == field),

@@ -28,7 +28,7 @@ use crate::solver::SymmetricSink;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct TwistPrior {
     /// The weight of the sum (`mu N` of [`crate::NoiseModel::twist_weight`]).
-    pub weight: f64,
+    weight: f64,
     /// Coefficient pairs, `N + 2`.
     pairs: usize,
 }
@@ -118,6 +118,14 @@ mod tests {
     use crate::layout::Mode;
     use nalgebra::Complex;
 
+    /// The first test layout of `mode`.
+    fn layout_of(mode: Mode) -> Layout {
+        layouts()
+            .into_iter()
+            .find(|l| l.mode == mode)
+            .expect("a test layout of each mode")
+    }
+
     #[test]
     fn matches_the_imaginary_part_of_the_pairs_hermitian_product() {
         for (n, layout) in layouts().into_iter().enumerate() {
@@ -141,10 +149,7 @@ mod tests {
     #[test]
     fn the_closed_form_prior_matches_its_squared_forms() {
         use crate::solver::SymmetricBand;
-        let layout = layouts()
-            .into_iter()
-            .find(|l| l.mode == Mode::Spatial)
-            .expect("a spatial layout");
+        let layout = layout_of(Mode::Spatial);
         let n = layout.num_variables();
         let x = random_x(layout, 31);
         let weight = 2.7;
@@ -179,10 +184,7 @@ mod tests {
                 assert!((c - e).abs() < 1e-12, "{c} vs {e}");
             }
         }
-        let planar = layouts()
-            .into_iter()
-            .find(|l| l.mode == Mode::Planar)
-            .expect("a planar layout");
+        let planar = layout_of(Mode::Planar);
         assert!(
             TwistPrior::new(planar, weight).is_none(),
             "real coefficients have no twist"
@@ -191,10 +193,7 @@ mod tests {
 
     #[test]
     fn is_invariant_under_the_gauge_and_turns_with_a_ramp() {
-        let layout = layouts()
-            .into_iter()
-            .find(|l| l.mode == Mode::Spatial)
-            .expect("a spatial layout");
+        let layout = layout_of(Mode::Spatial);
         let x = random_x(layout, 77);
         let turned = |phase: &dyn Fn(usize) -> f64| {
             let mut y = x.clone();
