@@ -11,6 +11,7 @@
 //! cargo run --release -p phshape-cli --example tracking_loop -- noisy-sum
 //! cargo run --release -p phshape-cli --example tracking_loop -- hash
 //! cargo run --release -p phshape-cli --example tracking_loop -- history N SENSORS FRAME
+//! cargo run --release -p phshape-cli --example tracking_loop -- exact-history N SENSORS FRAME
 //! ```
 //!
 //! `SENSORS` is `vision`, `imu`, `fusion` or `p23`. `exact` alternates between the rod at
@@ -23,7 +24,8 @@
 //! knots of six exact frames and of the first noisy frames (all 64 below N = 100, 16 from
 //! it), with their iterations: two builds that print the same lines track to the same bits.
 //! `history` prints the iterations of every frame of the second noisy pass and the solver's
-//! history of frame `FRAME` (0-63) in it.
+//! history of frame `FRAME` (0-63) in it; `exact-history` the same for the exact frames
+//! (`FRAME` 0: the bend of 0.99, 1: of 1.0), after one pair of them.
 
 use anyhow::{bail, Context};
 use nalgebra::Vector3;
@@ -35,16 +37,17 @@ use phshape::{Measurements, Tracker};
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let usage = "usage: tracking_loop exact|noisy N SENSORS [COUNT] [SIGMA_MM] [SIGMA_DEG] \
-                 | noisy-sum | hash | history N SENSORS FRAME";
+                 | noisy-sum | hash | history|exact-history N SENSORS FRAME";
     match args.first().map(String::as_str) {
         Some("hash") => return hash(),
         Some("noisy-sum") => return noisy_sum(),
-        Some("history") if args.len() == 4 => {
+        Some(kind @ ("history" | "exact-history")) if args.len() == 4 => {
             let frame: usize = args[3].parse().context("FRAME")?;
             return history(
                 args[1].parse().context("N")?,
                 parse_sensors(&args[2])?,
                 frame,
+                kind == "exact-history",
             );
         }
         _ => {}
@@ -189,9 +192,14 @@ fn hash() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The iterations of every frame of the second noisy pass, and frame `show`'s history.
-fn history(n: usize, sensors: Sensors, show: usize) -> anyhow::Result<()> {
-    let frames = noisy_frames(n, sensors, &SensorNoise::gaussian(1.0, 2.5))?;
+/// The iterations of every frame of the second noisy pass (or of the second exact pair of
+/// bends), and frame `show`'s history.
+fn history(n: usize, sensors: Sensors, show: usize, exact: bool) -> anyhow::Result<()> {
+    let frames = if exact {
+        vec![rod(n, sensors, 0.99)?, rod(n, sensors, 1.0)?]
+    } else {
+        noisy_frames(n, sensors, &SensorNoise::gaussian(1.0, 2.5))?
+    };
     let mut options = estimate_only();
     options.solver.record_history = true;
     let mut tracker = Tracker::new(&frames[0], &options)?;

@@ -1148,6 +1148,16 @@ impl LiftedKkt {
         t.iter().all(|v| v.is_finite())
     }
 
+    /// The multipliers `y` of `A`'s first `m` rows in the last solve for `n` primal unknowns
+    /// ([`Self::solve_with_rows`]: the solved system's first block row is
+    /// `W t + A^T y = rhs`).
+    ///
+    /// # Panics
+    /// If the last solve had fewer than `m` rows past `n` unknowns.
+    pub fn row_multipliers(&self, n: usize, m: usize) -> &[f64] {
+        &self.full[n..n + m]
+    }
+
     /// `y . rows` for the multipliers `y` of `A`'s leading rows in the last
     /// [`Self::solve_with_rows`]. The solved system's first block row is `W t + A^T y = rhs`
     /// and its second `A t = [rows; 0]`, so the model's curvature along its solution is
@@ -1573,6 +1583,57 @@ mod tests {
                     assert!(
                         (direct - from_multipliers).abs() < 1e-9 * scale,
                         "seed {seed}, shift {shift}, case {case}: {direct} vs {from_multipliers}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked >= 40, "{checked} systems checked");
+    }
+
+    #[test]
+    fn the_row_multipliers_meet_the_first_block_row() {
+        // `W t + A_lead^T y = rhs` up to the gauge row's (or the orbit's) own multiple, for
+        // `y = row_multipliers` (the solver's next multipliers after a full Newton step).
+        let mut checked = 0;
+        for seed in 0..6u64 {
+            for shift in [0.0, 30.0] {
+                for (case, with_orbit) in [(0, true), (1, true), (2, true), (1, false)] {
+                    let (w, a, orbit) = shifted_system(case, seed, shift);
+                    let (n, lead) = (w.dim(), a.nrows() - 1);
+                    let mut kkt = LiftedKkt::default();
+                    if !kkt.factor(&w, &a, with_orbit.then_some(orbit.as_slice())) {
+                        continue;
+                    }
+                    let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+                    let rows: Vec<f64> = (0..lead).map(|i| (i as f64).sin()).collect();
+                    let mut t = vec![0.0; n];
+                    assert!(kkt.solve_with_rows(&rhs, &rows, &mut t));
+                    let y = kkt.row_multipliers(n, lead);
+                    let mut residual = DVector::from_column_slice(&rhs)
+                        - w.to_dense() * DVector::from_column_slice(&t);
+                    let mut lead_rows = a.clone();
+                    for k in lead..a.nrows() {
+                        lead_rows.window_mut(k).1.fill(0.0);
+                    }
+                    let mut pushed = vec![0.0; n];
+                    let mut all = y.to_vec();
+                    all.push(0.0);
+                    lead_rows.tr_mul_vec_add(&all, 1.0, &mut pushed);
+                    residual -= DVector::from_column_slice(&pushed);
+                    let gauge = if with_orbit {
+                        DVector::from_column_slice(&orbit)
+                    } else {
+                        let mut dense = vec![0.0; n];
+                        let (start, values) = a.window(lead);
+                        dense[start..start + values.len()].copy_from_slice(values);
+                        DVector::from_column_slice(&dense)
+                    };
+                    let along = residual.dot(&gauge) / gauge.norm_squared();
+                    let off = (residual - along * &gauge).norm();
+                    assert!(
+                        off < 1e-9 * DVector::from_column_slice(&rhs).norm(),
+                        "seed {seed}, shift {shift}, case {case}: {off}"
                     );
                     checked += 1;
                 }

@@ -242,6 +242,10 @@ pub struct SolverWorkspace {
     orbit: Option<Vec<f64>>,
     hessian: Hessian,
     normal: NormalEquations,
+    /// Whether `normal` is updated for the current `rows` ([`current_normal`]): after a
+    /// full Newton step the iterate's multipliers come from the step, and the normal
+    /// equations wait until a step or a correction asks for them.
+    normal_current: bool,
     kkt: LiftedKkt,
     /// Whether `kkt` holds a valid factorization for the current iterate.
     kkt_factored: bool,
@@ -330,6 +334,7 @@ impl SolverWorkspace {
             orbit,
             hessian,
             normal,
+            normal_current: false,
             kkt,
             kkt_factored: false,
             warm_chord: WarmChord::default(),
@@ -405,13 +410,23 @@ fn to_boundary(t: &[f64], p: &[f64], radius: f64) -> f64 {
     (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a)
 }
 
+/// Brings the normal equations up to the iterate's rows when [`evaluate`] left them (a
+/// full Newton step's multipliers stood in for their least-squares ones).
+fn current_normal(ws: &mut SolverWorkspace) {
+    if !ws.normal_current {
+        ws.normal.update(&ws.rows, usize::from(ws.orbit.is_some()));
+        ws.normal_current = true;
+    }
+}
+
 /// The dogleg normal step for `min |c + J v|` within `radius`, into `ws.vectors.v`.
 fn normal_step(ws: &mut SolverWorkspace, radius: f64) {
-    let vec = &mut ws.vectors;
-    vec.v.fill(0.0);
+    ws.vectors.v.fill(0.0);
     if ws.constraints.is_empty() || max_abs(&ws.constraints) == 0.0 {
         return;
     }
+    current_normal(ws);
+    let vec = &mut ws.vectors;
     ws.normal
         .min_norm_correction(&ws.rows, &ws.constraints, &mut vec.v, &mut ws.row_scratch);
     let newton_norm = norm(&vec.v);
@@ -573,12 +588,13 @@ fn newton_tangential_step(
         ws.kkt_shift = shift;
     };
     let shift = ws.kkt_shift;
-    let vec = &mut ws.vectors;
     if t_norm <= radius {
         ws.newton_full = true;
         return true;
     }
     // The Cauchy point: steepest descent of the model within the null space.
+    current_normal(ws);
+    let vec = &mut ws.vectors;
     ws.normal.project(
         &ws.rows,
         &vec.linear,
@@ -696,6 +712,7 @@ fn full_newton_step(ws: &mut SolverWorkspace, radius: f64, chord_tolerance: Opti
 /// into `ws.vectors.t`.
 fn tangential_step(ws: &mut SolverWorkspace, radius: f64) {
     let n = ws.x.len();
+    current_normal(ws);
     let vec = &mut ws.vectors;
     vec.t.fill(0.0);
     if radius <= 0.0 {
@@ -778,6 +795,7 @@ fn evaluate<P: Problem>(
     problem: &P,
     ws: &mut SolverWorkspace,
     known: Option<f64>,
+    step_multipliers: bool,
 ) -> (f64, f64, f64) {
     let x = &ws.x;
     let f = match known {
@@ -801,7 +819,29 @@ fn evaluate<P: Problem>(
         }
         None => ws.rows.copy_rows_from(&ws.gauge_rows, m),
     }
-    ws.normal.update(&ws.rows, usize::from(ws.orbit.is_some()));
+    ws.normal_current = false;
+    let optimality = if step_multipliers {
+        // The full Newton step's multipliers, set by the caller: as close to this
+        // iterate's as the least-squares ones (both second order in the step), for no
+        // factorization of the normal equations.
+        let stationarity = &mut ws.lagrangian_gradient;
+        stationarity.copy_from_slice(&ws.gradient);
+        ws.jacobian
+            .tr_mul_vec_add(&ws.multipliers, 1.0, stationarity);
+        max_abs(stationarity)
+    } else {
+        least_squares_stationarity(ws)
+    };
+    (f, max_abs(&ws.constraints), optimality)
+}
+
+/// The least-squares multipliers `argmin |grad f + [J; G]^T y|` into `ws.multipliers` (the
+/// rows' part), and the Lagrangian gradient with them into `ws.lagrangian_gradient`; returns
+/// its largest entry. (Where the normal equations fail, the multipliers are left as they
+/// were and the gradient is `grad f`.)
+fn least_squares_stationarity(ws: &mut SolverWorkspace) -> f64 {
+    current_normal(ws);
+    let m = ws.multipliers.len();
     let stationarity = &mut ws.lagrangian_gradient;
     stationarity.copy_from_slice(&ws.gradient);
     if ws
@@ -812,7 +852,7 @@ fn evaluate<P: Problem>(
         ws.multipliers.copy_from_slice(&ws.row_values[..m]);
         ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
     }
-    (f, max_abs(&ws.constraints), max_abs(stationarity))
+    max_abs(stationarity)
 }
 
 /// Levenberg-Marquardt on `|c(x)|^2 / 2` from `ws.x` (Gauss-Newton matrix `J^T J + G^T G`
@@ -952,7 +992,7 @@ pub fn solve<P: Problem>(
         optimality_residual: f64::NAN,
     };
 
-    let (mut f, mut violation, mut optimality) = evaluate(problem, ws, None);
+    let (mut f, mut violation, mut optimality) = evaluate(problem, ws, None, false);
     // After a rejected step the iterate and its multipliers are unchanged: the Hessian and
     // the KKT factorization are reused, and only the steps for the smaller radius are solved.
     let mut fresh = true;
@@ -1129,6 +1169,7 @@ pub fn solve<P: Problem>(
             // (the lifted markers' links are strongly curved: a cold N = 25 vision solve
             // took one more iteration for it). Projected onto the null space of the new
             // rows, `c + J d` is zero as after a Newton step.
+            current_normal(ws);
             let vec = &mut ws.vectors;
             ws.normal
                 .project(&ws.rows, &vec.t, &mut vec.projected, &mut ws.row_scratch);
@@ -1245,6 +1286,8 @@ pub fn solve<P: Problem>(
             } else {
                 1
             };
+            current_normal(ws);
+            let vec = &mut ws.vectors;
             let point = &mut vec.spare;
             point.copy_from_slice(&ws.trial_x);
             ws.correction_constraints
@@ -1283,6 +1326,7 @@ pub fn solve<P: Problem>(
             }
         }
         let accepted = ratio >= ACCEPT_RATIO;
+        let vec = &mut ws.vectors;
         let step_norm = norm(&vec.d);
         let grow_at = if ws.fast_steps {
             EAGER_GROWTH_RATIO
@@ -1364,7 +1408,9 @@ pub fn solve<P: Problem>(
             && !corrected
             && ratio > SETTLED_RATIO
             && step_norm < SETTLED_STEP * radius_before_step;
-        chord = false;
+        // A full Newton step's multipliers are this iterate's next ones.
+        let step_multipliers = accepted && full && ws.newton_full && !corrected;
+        let chord_step = std::mem::replace(&mut chord, false);
         if accepted {
             at_start = false;
             try_full = ws.newton_full && options.full_space_steps;
@@ -1377,7 +1423,27 @@ pub fn solve<P: Problem>(
             // The trial's objective and constraints are those of the new iterate.
             std::mem::swap(&mut ws.x, &mut ws.trial_x);
             std::mem::swap(&mut ws.constraints, &mut ws.trial_constraints);
-            (f, violation, optimality) = evaluate(problem, ws, Some(trial_f));
+            if step_multipliers {
+                let y = ws.kkt.row_multipliers(ws.x.len(), m);
+                if chord_step {
+                    // (A chord step solves for the change of the multipliers.)
+                    for (l, y) in ws.multipliers.iter_mut().zip(y) {
+                        *l += y;
+                    }
+                } else {
+                    ws.multipliers.copy_from_slice(y);
+                }
+            }
+            (f, violation, optimality) = evaluate(problem, ws, Some(trial_f), step_multipliers);
+            if step_multipliers
+                && violation <= options.constraint_tolerance
+                && optimality > options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
+            {
+                // Feasible: the least-squares multipliers, the smallest stationarity, say
+                // whether the iterate is the solution (the Newton step's are a step behind:
+                // an exact N = 3 fusion frame took a fourth step to pass with them).
+                optimality = least_squares_stationarity(ws);
+            }
             fresh = true;
             if settled {
                 // Back onto the constraints (the step met them to first order only): a few
@@ -1386,6 +1452,7 @@ pub fn solve<P: Problem>(
                     if violation <= options.constraint_tolerance {
                         break;
                     }
+                    current_normal(ws);
                     let correction = &mut ws.vectors.spare;
                     ws.normal.min_norm_correction(
                         &ws.rows,
@@ -1396,7 +1463,7 @@ pub fn solve<P: Problem>(
                     for (x, c) in ws.x.iter_mut().zip(correction.iter()) {
                         *x += c;
                     }
-                    (f, violation, optimality) = evaluate(problem, ws, None);
+                    (f, violation, optimality) = evaluate(problem, ws, None, false);
                 }
             }
             settled_converged =
