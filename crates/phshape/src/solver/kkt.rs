@@ -1556,10 +1556,13 @@ mod tests {
         );
     }
 
-    #[test]
-    fn the_multipliers_give_the_curvature_along_the_solution() {
-        // `t^T W t = rhs . t - y . rows` (`rows_work`) for the systems of `shifted_system`
-        // and the band with its local gauge row alone; indefinite Hessians too (shift 0).
+    /// One solve `[rhs; rows]` of each factorable system of `shifted_system` (seeds 0-5,
+    /// shifts 0 and 30: indefinite Hessians too) and of the band with its local gauge row
+    /// alone: `check(label, w, a, orbit, kkt, rhs, t)` after `solve_with_rows`. Returns the
+    /// number of systems checked.
+    fn solve_shifted_systems(
+        mut check: impl FnMut(&str, &Hessian, &RowWindows, Option<&[f64]>, &LiftedKkt, &[f64], &[f64]),
+    ) -> usize {
         let mut checked = 0;
         for seed in 0..6u64 {
             for shift in [0.0, 30.0] {
@@ -1575,70 +1578,61 @@ mod tests {
                     let rows: Vec<f64> = (0..a.nrows() - 1).map(|i| (i as f64).sin()).collect();
                     let mut t = vec![0.0; n];
                     assert!(kkt.solve_with_rows(&rhs, &rows, &mut t));
-                    let dense_t = DVector::from_column_slice(&t);
-                    let direct = dense_t.dot(&(w.to_dense() * &dense_t));
-                    let from_multipliers =
-                        dense_t.dot(&DVector::from_column_slice(&rhs)) - kkt.rows_work();
-                    let scale = direct.abs().max(dense_t.norm_squared());
-                    assert!(
-                        (direct - from_multipliers).abs() < 1e-9 * scale,
-                        "seed {seed}, shift {shift}, case {case}: {direct} vs {from_multipliers}"
-                    );
+                    let label =
+                        format!("seed {seed}, shift {shift}, case {case}, orbit {with_orbit}");
+                    check(&label, &w, &a, orbit, &kkt, &rhs, &t);
                     checked += 1;
                 }
             }
         }
+        checked
+    }
+
+    #[test]
+    fn the_multipliers_give_the_curvature_along_the_solution() {
+        // `t^T W t = rhs . t - y . rows` (`rows_work`).
+        let checked = solve_shifted_systems(|label, w, _, _, kkt, rhs, t| {
+            let dense_t = DVector::from_column_slice(t);
+            let direct = dense_t.dot(&(w.to_dense() * &dense_t));
+            let from_multipliers = dense_t.dot(&DVector::from_column_slice(rhs)) - kkt.rows_work();
+            let scale = direct.abs().max(dense_t.norm_squared());
+            assert!(
+                (direct - from_multipliers).abs() < 1e-9 * scale,
+                "{label}: {direct} vs {from_multipliers}"
+            );
+        });
         assert!(checked >= 40, "{checked} systems checked");
     }
 
     #[test]
     fn the_row_multipliers_meet_the_first_block_row() {
-        // `W t + A_lead^T y = rhs` up to the gauge row's (or the orbit's) own multiple, for
+        // `W t + A_lead^T y = rhs` up to a multiple of the gauge row (or of the orbit), for
         // `y = row_multipliers` (the solver's next multipliers after a full Newton step).
-        let mut checked = 0;
-        for seed in 0..6u64 {
-            for shift in [0.0, 30.0] {
-                for (case, with_orbit) in [(0, true), (1, true), (2, true), (1, false)] {
-                    let (w, a, orbit) = shifted_system(case, seed, shift);
-                    let (n, lead) = (w.dim(), a.nrows() - 1);
-                    let mut kkt = LiftedKkt::default();
-                    if !kkt.factor(&w, &a, with_orbit.then_some(orbit.as_slice())) {
-                        continue;
-                    }
-                    let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
-                    let rows: Vec<f64> = (0..lead).map(|i| (i as f64).sin()).collect();
-                    let mut t = vec![0.0; n];
-                    assert!(kkt.solve_with_rows(&rhs, &rows, &mut t));
-                    let y = kkt.row_multipliers(n, lead);
-                    let mut residual = DVector::from_column_slice(&rhs)
-                        - w.to_dense() * DVector::from_column_slice(&t);
-                    let mut lead_rows = a.clone();
-                    for k in lead..a.nrows() {
-                        lead_rows.window_mut(k).1.fill(0.0);
-                    }
-                    let mut pushed = vec![0.0; n];
-                    let mut all = y.to_vec();
-                    all.push(0.0);
-                    lead_rows.tr_mul_vec_add(&all, 1.0, &mut pushed);
-                    residual -= DVector::from_column_slice(&pushed);
-                    let gauge = if with_orbit {
-                        DVector::from_column_slice(&orbit)
-                    } else {
-                        let mut dense = vec![0.0; n];
-                        let (start, values) = a.window(lead);
-                        dense[start..start + values.len()].copy_from_slice(values);
-                        DVector::from_column_slice(&dense)
-                    };
-                    let along = residual.dot(&gauge) / gauge.norm_squared();
-                    let off = (residual - along * &gauge).norm();
-                    assert!(
-                        off < 1e-9 * DVector::from_column_slice(&rhs).norm(),
-                        "seed {seed}, shift {shift}, case {case}: {off}"
-                    );
-                    checked += 1;
+        let checked = solve_shifted_systems(|label, w, a, orbit, kkt, rhs, t| {
+            let (n, lead) = (w.dim(), a.nrows() - 1);
+            let mut residual =
+                DVector::from_column_slice(rhs) - w.to_dense() * DVector::from_column_slice(t);
+            let mut y = kkt.row_multipliers(n, lead).to_vec();
+            y.push(0.0);
+            let mut pushed = vec![0.0; n];
+            a.tr_mul_vec_add(&y, 1.0, &mut pushed);
+            residual -= DVector::from_column_slice(&pushed);
+            let gauge = match orbit {
+                Some(orbit) => DVector::from_column_slice(orbit),
+                None => {
+                    let mut dense = vec![0.0; n];
+                    let (start, values) = a.window(lead);
+                    dense[start..start + values.len()].copy_from_slice(values);
+                    DVector::from_column_slice(&dense)
                 }
-            }
-        }
+            };
+            let along = residual.dot(&gauge) / gauge.norm_squared();
+            let off = (residual - along * &gauge).norm();
+            assert!(
+                off < 1e-9 * DVector::from_column_slice(rhs).norm(),
+                "{label}: {off}"
+            );
+        });
         assert!(checked >= 40, "{checked} systems checked");
     }
 
