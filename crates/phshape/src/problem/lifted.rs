@@ -96,7 +96,26 @@ pub(crate) struct LiftedProblem {
     /// of `y` (by storage index; [`OUTSIDE`] past its matrix).
     constant_targets: Vec<usize>,
     scratch: RefCell<Scratch>,
+    /// The unknowns of the positions are `p / position_scale` ([`position_scale_for`]), so
+    /// that the trust region weighs a move of the positions, which the model (quadratic in
+    /// `p`, the links linear in it) follows exactly, `position_scale` times less than a move
+    /// of the coefficients of the same size, whose curvature it does not see. The
+    /// solver's tests read the positions in natural units ([`Problem::unknown_units`]).
+    position_scale: f64,
 }
+
+/// The scale of the lifted positions' unknowns for a chain of `segments`:
+/// `max(1, POSITION_SCALE_PER_ROOT_SEGMENT sqrt(N))` (see [`LiftedProblem::position_scale`]).
+fn position_scale_for(segments: usize) -> f64 {
+    (POSITION_SCALE_PER_ROOT_SEGMENT * (segments as f64).sqrt()).max(1.0)
+}
+
+/// [`position_scale_for`]'s factor. Measured on the noisy tracked frames of the benchmark
+/// rod (`tracking_loop noisy-sum`, `docs/performance-history.md`, stop 29): 240.6 at 1
+/// (unscaled), 215.4 at a scale of 3 for every N (but a cold N = 6 or 12 solve one more
+/// iteration), 215.2, 214.0 and 211.3 for 0.3, 0.4 and 0.5 `sqrt(N)` (0.5: a cold N = 6
+/// solve one more).
+const POSITION_SCALE_PER_ROOT_SEGMENT: f64 = 0.4;
 
 /// A storage slot of a band past the end of its matrix.
 const OUTSIDE: usize = usize::MAX;
@@ -146,6 +165,7 @@ impl LiftedProblem {
             curvature: CurvaturePlan::default(),
             constant_targets: Vec::new(),
             scratch,
+            position_scale: position_scale_for(layout.num_segments),
         };
         // The multipliers are the inner problem's, then the links' (`axes` per link).
         let inner = lifted.inner.constraints.iter().zip(0..);
@@ -207,7 +227,7 @@ impl LiftedProblem {
         for ((_, forms), &at) in self.markers.links.iter().zip(&self.positions) {
             for (a, form) in forms.iter().take(self.markers.axes).enumerate() {
                 p[a] += form.value(x);
-                y[at + a] = p[a];
+                y[at + a] = p[a] / self.position_scale;
             }
         }
     }
@@ -234,7 +254,7 @@ impl LiftedProblem {
     fn residual<'a>(&'a self, y: &'a [f64], l: usize) -> impl Iterator<Item = f64> + 'a {
         let at = self.positions[l];
         let target = self.markers.targets[self.markers.links[l].0];
-        (0..self.markers.axes).map(move |a| y[at + a] - target[a])
+        (0..self.markers.axes).map(move |a| self.position_scale * y[at + a] - target[a])
     }
 
     fn num_links(&self) -> usize {
@@ -272,7 +292,7 @@ impl Problem for LiftedProblem {
         for l in 0..self.num_links() {
             let at = self.positions[l];
             for (a, r) in self.residual(y, l).enumerate() {
-                gradient[at + a] = self.markers.weight * r;
+                gradient[at + a] = self.position_scale * self.markers.weight * r;
             }
         }
     }
@@ -292,7 +312,8 @@ impl Problem for LiftedProblem {
                     y[self.positions[l - 1] + a]
                 };
                 let value = cache.values[axes * l + a];
-                links[axes * l + a] = value - (y[self.positions[l] + a] - previous);
+                links[axes * l + a] =
+                    value - self.position_scale * (y[self.positions[l] + a] - previous);
             }
         }
     }
@@ -337,9 +358,9 @@ impl Problem for LiftedProblem {
                 for (i, &v) in row.iter().enumerate() {
                     out[self.to_y[form.offset() + i] - y_start] = v;
                 }
-                out[self.positions[l] + a - y_start] = -1.0;
+                out[self.positions[l] + a - y_start] = -self.position_scale;
                 if l > 0 {
-                    out[self.positions[l - 1] + a - y_start] = 1.0;
+                    out[self.positions[l - 1] + a - y_start] = self.position_scale;
                 }
             }
         }
@@ -387,7 +408,9 @@ impl Problem for LiftedProblem {
         let axes = self.markers.axes;
         for &at in &self.positions {
             for a in at..at + axes {
-                hessian.band.add_lower(a, a, self.markers.weight);
+                hessian
+                    .band
+                    .add_lower(a, a, self.position_scale.powi(2) * self.markers.weight);
             }
         }
     }
@@ -491,6 +514,13 @@ impl Problem for LiftedProblem {
         self.inner.shape_change(&s.x, &s.step)
     }
 
+    /// The positions' unknowns are `p / position_scale`.
+    fn unknown_units(&self, units: &mut [f64]) {
+        for &at in &self.positions {
+            units[at..at + self.markers.axes].fill(self.position_scale);
+        }
+    }
+
     fn gauge_orbit(&self, y: &[f64], orbit: &mut [f64]) {
         let s = &mut *self.scratch.borrow_mut();
         self.coefficients(y, &mut s.x);
@@ -530,34 +560,50 @@ mod tests {
 
     #[test]
     fn lifted_derivatives_match_finite_differences() {
-        // Knot 2 unseen: one link spans two segments.
-        let m = rod(4, Sensors::Fusion, 1.0)
-            .unwrap()
-            .without_position(2)
-            .unwrap();
-        let noise = NoiseModel {
-            sigma_position_mm: 20.0,
-            ..NoiseModel::default()
-        };
-        // The coefficient problem's first model sums its constant Hessian in a band as wide
-        // as its markers' links: lifted, that band is made anew, narrower.
-        let coefficients = problem(&m, &noise);
-        let x: Vec<f64> = (0..coefficients.num_variables())
-            .map(|i| (i as f64 * 0.4).cos())
-            .collect();
-        let mut hessian = coefficients.hessian_pattern();
-        let lambda = vec![0.5; coefficients.num_constraints()];
-        coefficients.lagrangian_hessian(&x, &lambda, &mut hessian);
-        let lifted = LiftedProblem::new(coefficients);
-        assert_eq!(lifted.num_links(), 3);
-        let y: Vec<f64> = (0..lifted.num_variables())
-            .map(|i| (i as f64 * 0.7).sin())
-            .collect();
-        let lambda: Vec<f64> = (0..lifted.num_constraints())
-            .map(|i| (i as f64 * 0.3).cos())
-            .collect();
-        let check = check_derivatives(&lifted, &y, &lambda, 1e-5, 1.0);
-        assert!(check.max_error() < 1e-7, "{check:?}");
+        // An unseen knot: one link spans two segments. At N = 12 the positions' unknowns
+        // are scaled (`position_scale_for`), and the solver reads them in natural units.
+        for (n, unseen, links) in [(4, 2, 3), (12, 5, 11)] {
+            let m = rod(n, Sensors::Fusion, 1.0)
+                .unwrap()
+                .without_position(unseen)
+                .unwrap();
+            let noise = NoiseModel {
+                sigma_position_mm: 20.0,
+                ..NoiseModel::default()
+            };
+            // The coefficient problem's first model sums its constant Hessian in a band as
+            // wide as its markers' links: lifted, that band is made anew, narrower.
+            let coefficients = problem(&m, &noise);
+            let x: Vec<f64> = (0..coefficients.num_variables())
+                .map(|i| (i as f64 * 0.4).cos())
+                .collect();
+            let mut hessian = coefficients.hessian_pattern();
+            let lambda = vec![0.5; coefficients.num_constraints()];
+            coefficients.lagrangian_hessian(&x, &lambda, &mut hessian);
+            let lifted = LiftedProblem::new(coefficients);
+            assert_eq!(lifted.num_links(), links);
+            let scale = position_scale_for(n);
+            assert_eq!(lifted.position_scale, scale);
+            assert_eq!(scale > 1.0, n == 12, "N = {n}: {scale}");
+            let mut units = vec![1.0; lifted.num_variables()];
+            lifted.unknown_units(&mut units);
+            let scaled: Vec<usize> = (0..units.len()).filter(|&i| units[i] != 1.0).collect();
+            let positions: Vec<usize> =
+                lifted.positions.iter().flat_map(|&at| at..at + 3).collect();
+            assert_eq!(
+                scaled,
+                if scale > 1.0 { positions } else { vec![] },
+                "N = {n}"
+            );
+            let y: Vec<f64> = (0..lifted.num_variables())
+                .map(|i| (i as f64 * 0.7).sin())
+                .collect();
+            let lambda: Vec<f64> = (0..lifted.num_constraints())
+                .map(|i| (i as f64 * 0.3).cos())
+                .collect();
+            let check = check_derivatives(&lifted, &y, &lambda, 1e-5, 1.0);
+            assert!(check.max_error() < 1e-7, "N = {n}: {check:?}");
+        }
     }
 
     /// The constraints depend on the coefficient pairs' phases only through their

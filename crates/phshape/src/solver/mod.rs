@@ -122,6 +122,14 @@ pub trait Problem {
         }
         0.0
     }
+    /// The size of each unknown's unit in the problem's natural units, into `units`
+    /// (length `n`, filled with ones before the call; the default leaves them), for a
+    /// problem that scales some unknowns so that its trust region weighs them apart. The
+    /// solver reads its tests in natural units: the stationarity and the gradient of the
+    /// convergence test are divided by the units, the steps whose Newton constants decide
+    /// the chord steps multiplied by them. A scaling then changes the steps only where the
+    /// trust region bounds them (the Newton step does not depend on the unknowns' units).
+    fn unknown_units(&self, _units: &mut [f64]) {}
     /// Carries `v`, a direction at `x` (a correction solved with `x`'s Jacobian), to the
     /// trial point of the step `d` ([`Problem::retract`]), in place: where the retraction
     /// rotates parts of `x`, the same rotations of `v`'s parts. Default: unchanged (for

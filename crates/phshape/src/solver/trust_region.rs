@@ -268,6 +268,15 @@ pub struct SolverWorkspace {
     step_curvature: f64,
     /// The trust radius of the last solve's final iteration (0 before any solve).
     last_radius: f64,
+    /// The unknowns' natural units ([`Problem::unknown_units`]), read when the solve starts;
+    /// `scaled`: some unit is not 1.
+    units: Vec<f64>,
+    scaled: bool,
+    /// The rows in natural units (each column divided by its unit) and their normal
+    /// equations, for the least-squares multipliers of the convergence test
+    /// ([`natural_stationarity`]); made when the problem the workspace is built for scales
+    /// its unknowns.
+    natural: Option<(RowWindows, NormalEquations)>,
     trial_x: Vec<f64>,
     trial_constraints: Vec<f64>,
     correction_constraints: Vec<f64>,
@@ -316,6 +325,13 @@ impl SolverWorkspace {
         let hessian = problem.hessian_pattern();
         let mut normal = NormalEquations::default();
         normal.prepare(&rows, usize::from(orbit.is_some()));
+        let mut units = vec![1.0; n];
+        problem.unknown_units(&mut units);
+        let natural = units.iter().any(|&u| u != 1.0).then(|| {
+            let mut natural = NormalEquations::default();
+            natural.prepare(&rows, usize::from(orbit.is_some()));
+            (rows.clone(), natural)
+        });
         let mut kkt = LiftedKkt::default();
         kkt.prepare(&hessian, &kkt_rows, orbit.is_some());
         let restoration = SymmetricBand::zeros(n, restoration_band);
@@ -345,6 +361,9 @@ impl SolverWorkspace {
             gauge_settled: false,
             step_curvature: 0.0,
             last_radius: 0.0,
+            units,
+            scaled: false,
+            natural,
             trial_x: vec![0.0; n],
             trial_constraints: vec![0.0; m],
             correction_constraints: vec![0.0; m],
@@ -383,6 +402,30 @@ impl SolverWorkspace {
     /// The iterations of the last solve, when [`SolverOptions::record_history`] was set.
     pub fn history(&self) -> &[IterationRecord] {
         &self.history
+    }
+}
+
+impl SolverWorkspace {
+    /// `|v_i / u_i|_inf`: the largest entry of a gradient in the unknowns' natural units.
+    fn natural_gradient_max(&self, v: &[f64]) -> f64 {
+        if !self.scaled {
+            return max_abs(v);
+        }
+        v.iter()
+            .zip(&self.units)
+            .fold(0.0f64, |m, (v, u)| m.max((v / u).abs()))
+    }
+
+    /// `|u_i d_i|_2`: the length of a step in the unknowns' natural units.
+    fn natural_step_norm(&self, d: &[f64]) -> f64 {
+        if !self.scaled {
+            return norm(d);
+        }
+        d.iter()
+            .zip(&self.units)
+            .map(|(d, u)| (d * u).powi(2))
+            .sum::<f64>()
+            .sqrt()
     }
 }
 
@@ -828,11 +871,47 @@ fn evaluate<P: Problem>(
         stationarity.copy_from_slice(&ws.gradient);
         ws.jacobian
             .tr_mul_vec_add(&ws.multipliers, 1.0, stationarity);
-        max_abs(stationarity)
+        ws.natural_gradient_max(&ws.lagrangian_gradient)
     } else {
         least_squares_stationarity(ws)
     };
     (f, max_abs(&ws.constraints), optimality)
+}
+
+/// [`least_squares_stationarity`] with the least squares in the unknowns' natural units,
+/// `argmin |U^{-1} (grad f + [J; G]^T y)|`, for the convergence test of a feasible iterate:
+/// the trust region's units weigh the position unknowns of a lifted problem apart, and its
+/// least-squares multipliers are not the natural ones (an exact N = 25 vision frame's
+/// stationarity came out at 1.02e-9 with them against a tolerance of 1e-9, 7.3e-10 in
+/// natural units, and the frame took a fourth step). Factors a second system of normal
+/// equations; where the problem does not scale its unknowns, the same as
+/// [`least_squares_stationarity`].
+fn natural_stationarity(ws: &mut SolverWorkspace) -> f64 {
+    let Some((natural_rows, natural)) = ws.natural.as_mut().filter(|_| ws.scaled) else {
+        return least_squares_stationarity(ws);
+    };
+    let m = ws.multipliers.len();
+    for row in 0..ws.rows.nrows() {
+        let (start, values) = ws.rows.window(row);
+        let (_, out) = natural_rows.window_mut(row);
+        for ((o, v), u) in out.iter_mut().zip(values).zip(&ws.units[start..]) {
+            *o = v / u;
+        }
+    }
+    natural.update(natural_rows, usize::from(ws.orbit.is_some()));
+    let gradient = &mut ws.vectors.spare;
+    for ((g, v), u) in gradient.iter_mut().zip(&ws.gradient).zip(&ws.units) {
+        *g = v / u;
+    }
+    let stationarity = &mut ws.lagrangian_gradient;
+    stationarity.copy_from_slice(&ws.gradient);
+    if natural.multipliers(natural_rows, gradient, &mut ws.row_values)
+        && ws.row_values.iter().all(|v| v.is_finite())
+    {
+        ws.multipliers.copy_from_slice(&ws.row_values[..m]);
+        ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
+    }
+    ws.natural_gradient_max(&ws.lagrangian_gradient)
 }
 
 /// The least-squares multipliers `argmin |grad f + [J; G]^T y|` into `ws.multipliers` (the
@@ -852,7 +931,7 @@ fn least_squares_stationarity(ws: &mut SolverWorkspace) -> f64 {
         ws.multipliers.copy_from_slice(&ws.row_values[..m]);
         ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
     }
-    max_abs(stationarity)
+    ws.natural_gradient_max(&ws.lagrangian_gradient)
 }
 
 /// Levenberg-Marquardt on `|c(x)|^2 / 2` from `ws.x` (Gauss-Newton matrix `J^T J + G^T G`
@@ -960,6 +1039,9 @@ pub fn solve<P: Problem>(
     ws.gauge_settled = false;
     ws.short_shifted = 0;
     ws.fast_steps = problem.shifted_newton();
+    ws.units.fill(1.0);
+    problem.unknown_units(&mut ws.units);
+    ws.scaled = ws.units.iter().any(|&u| u != 1.0);
     ws.multipliers.fill(0.0);
     let restoration_steps = if options.restore_first && m > 0 {
         restore_feasibility(
@@ -1051,7 +1133,8 @@ pub fn solve<P: Problem>(
             return report;
         }
         if violation <= options.constraint_tolerance
-            && optimality <= options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
+            && optimality
+                <= options.optimality_tolerance * ws.natural_gradient_max(&ws.gradient).max(1.0)
         {
             // The steps that got here say nothing of the next frame's radius: the last one's
             // ratio, at the last digits of the merit, may have been noise (a noisy N = 3 IMU
@@ -1085,7 +1168,9 @@ pub fn solve<P: Problem>(
             // No step improves the merit any more.
             report.termination = if !infeasible
                 && optimality
-                    <= FLOOR_FACTOR * options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
+                    <= FLOOR_FACTOR
+                        * options.optimality_tolerance
+                        * ws.natural_gradient_max(&ws.gradient).max(1.0)
             {
                 // Feasible and stationary to what floating point resolves here.
                 Termination::Converged
@@ -1103,8 +1188,11 @@ pub fn solve<P: Problem>(
         if fresh {
             // The residuals in units of their tolerances, which a chord step would
             // contract by `contraction`.
-            let left = (violation / options.constraint_tolerance)
-                .max(optimality / (options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)));
+            let left = (violation / options.constraint_tolerance).max(
+                optimality
+                    / (options.optimality_tolerance
+                        * ws.natural_gradient_max(&ws.gradient).max(1.0)),
+            );
             chord = options.chord_steps && contraction * left <= CHORD_PREDICTION;
             warm_step = std::mem::replace(&mut warm_chord, false);
             chord |= warm_step;
@@ -1238,7 +1326,9 @@ pub fn solve<P: Problem>(
         if !infeasible
             && predicted <= NEGLIGIBLE_DECREASE * merit.abs().max(1.0)
             && optimality
-                <= FLOOR_FACTOR * options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
+                <= FLOOR_FACTOR
+                    * options.optimality_tolerance
+                    * ws.natural_gradient_max(&ws.gradient).max(1.0)
         {
             // Feasible, stationary to what floating point resolves here, and the model
             // promises nothing a double can hold: the radius would only shrink to the floor.
@@ -1326,6 +1416,8 @@ pub fn solve<P: Problem>(
             }
         }
         let accepted = ratio >= ACCEPT_RATIO;
+        // (The Newton constants of the chord steps in natural units.)
+        let natural_step = ws.natural_step_norm(&ws.vectors.d);
         let vec = &mut ws.vectors;
         let step_norm = norm(&vec.d);
         let grow_at = if ws.fast_steps {
@@ -1373,13 +1465,13 @@ pub fn solve<P: Problem>(
         let warm_now = std::mem::replace(&mut warm_step, false);
         let warm_accepted = warm_now && accepted;
         if warm_accepted {
-            warm_watch = Some(WARM_CHORD_CONTRACTION * step_norm);
+            warm_watch = Some(WARM_CHORD_CONTRACTION * natural_step);
             ws.warm_chord.held = true;
-        } else if warm_now || (accepted && warm_watch.is_some_and(|limit| step_norm > limit)) {
+        } else if warm_now || (accepted && warm_watch.is_some_and(|limit| natural_step > limit)) {
             warm_watch = None;
             ws.warm_chord.failed();
         } else if accepted && warm_watch.is_some() {
-            warm_watch = Some(step_norm);
+            warm_watch = Some(natural_step);
         }
         // (An accepted warm chord counts as a Newton step of this solve: its model is the
         // last iterate's, a step away, and it sets off the same quadratic phase.)
@@ -1391,15 +1483,15 @@ pub fn solve<P: Problem>(
         {
             let [older, last] = newton_steps;
             if older.is_finite() && last.is_finite() {
-                let (before, now) = (last / (older * older), step_norm / (last * last));
+                let (before, now) = (last / (older * older), natural_step / (last * last));
                 if now <= CHORD_CONSISTENCY * before && before <= CHORD_CONSISTENCY * now {
-                    contraction = before.max(now) * step_norm;
+                    contraction = before.max(now) * natural_step;
                 } else if now > before {
                     // A growing constant, extrapolated by its last growth.
-                    contraction = (now * now / before) * step_norm;
+                    contraction = (now * now / before) * natural_step;
                 }
             }
-            newton_steps = [last, step_norm];
+            newton_steps = [last, natural_step];
         } else if accepted || chord {
             newton_steps = [f64::INFINITY; 2];
         }
@@ -1408,8 +1500,12 @@ pub fn solve<P: Problem>(
             && !corrected
             && ratio > SETTLED_RATIO
             && step_norm < SETTLED_STEP * radius_before_step;
-        // A full Newton step's multipliers are this iterate's next ones.
-        let step_multipliers = accepted && full && ws.newton_full && !corrected;
+        // From a warm start, a full Newton step's multipliers are the next iterate's (in
+        // cold solves they are a step behind the least-squares ones: a cold N = 3 vision
+        // solve took 7 iterations with them instead of 6, the public shapes' noise-aware
+        // solves 238 instead of 221).
+        let step_multipliers =
+            options.warm_start && accepted && full && ws.newton_full && !corrected;
         let chord_step = std::mem::replace(&mut chord, false);
         if accepted {
             at_start = false;
@@ -1437,12 +1533,13 @@ pub fn solve<P: Problem>(
             (f, violation, optimality) = evaluate(problem, ws, Some(trial_f), step_multipliers);
             if step_multipliers
                 && violation <= options.constraint_tolerance
-                && optimality > options.optimality_tolerance * max_abs(&ws.gradient).max(1.0)
+                && optimality
+                    > options.optimality_tolerance * ws.natural_gradient_max(&ws.gradient).max(1.0)
             {
                 // Feasible: the least-squares multipliers, the smallest stationarity, say
                 // whether the iterate is the solution (the Newton step's are a step behind:
                 // an exact N = 3 fusion frame took a fourth step to pass with them).
-                optimality = least_squares_stationarity(ws);
+                optimality = natural_stationarity(ws);
             }
             fresh = true;
             if settled {
@@ -1556,6 +1653,81 @@ mod tests {
                 ws.multipliers()
             );
             assert!(report.iterations < 30, "{report:?}");
+        }
+    }
+
+    /// [`Toy`] with its second unknown scaled, `x1 = scale z1`, and its unit reported
+    /// ([`Problem::unknown_units`]).
+    struct ScaledToy {
+        scale: f64,
+    }
+
+    impl Problem for ScaledToy {
+        fn num_variables(&self) -> usize {
+            2
+        }
+        fn num_constraints(&self) -> usize {
+            1
+        }
+        fn objective(&self, z: &[f64]) -> f64 {
+            z[0] * z[0] + (self.scale * z[1]).powi(2)
+        }
+        fn objective_gradient(&self, z: &[f64], g: &mut [f64]) {
+            g[0] = 2.0 * z[0];
+            g[1] = 2.0 * self.scale * self.scale * z[1];
+        }
+        fn constraints(&self, z: &[f64], c: &mut [f64]) {
+            c[0] = z[0] * z[0] - self.scale * z[1] - 1.0;
+        }
+        fn constraint_jacobian(&self, z: &[f64], j: &mut RowWindows) {
+            j.window_mut(0)
+                .1
+                .copy_from_slice(&[2.0 * z[0], -self.scale]);
+        }
+        fn lagrangian_hessian(&self, _z: &[f64], l: &[f64], h: &mut Hessian) {
+            h.clear();
+            h.band.add_lower(0, 0, 2.0 + 2.0 * l[0]);
+            h.band.add_lower(1, 1, 2.0 * self.scale * self.scale);
+        }
+        fn unknown_units(&self, units: &mut [f64]) {
+            units[1] = self.scale;
+        }
+    }
+
+    /// The solver's tests read a scaled unknown in its natural units: the reported
+    /// stationarity is `|U^{-1} (grad f + J^T lambda)|_inf`, and the scaled problem
+    /// converges to the unscaled one's solution with its stationarity within the same
+    /// tolerance.
+    #[test]
+    fn scaled_unknowns_are_tested_in_natural_units() {
+        for scale in [1.0, 10.0, 0.1] {
+            let problem = ScaledToy { scale };
+            let mut ws = SolverWorkspace::new(&problem);
+            let start = [3.0, 4.0 / scale];
+            let first = SolverOptions {
+                max_iterations: 0,
+                ..SolverOptions::default()
+            };
+            let report = solve(&problem, &start, &first, &mut ws);
+            let lambda = ws.multipliers()[0];
+            let stationarity = [
+                2.0 * start[0] + lambda * 2.0 * start[0],
+                (2.0 * scale * scale * start[1] - lambda * scale) / scale,
+            ];
+            let natural = stationarity[0].abs().max(stationarity[1].abs());
+            assert!(
+                (report.optimality_residual - natural).abs() <= 1e-12 * natural,
+                "scale {scale}: {} against {natural}",
+                report.optimality_residual
+            );
+            let report = solve(&problem, &start, &SolverOptions::default(), &mut ws);
+            assert_eq!(report.termination, Termination::Converged, "{report:?}");
+            let z = ws.solution();
+            assert!(
+                (scale * z[1] + 0.5).abs() < 1e-9 && (z[0].abs() - 0.5f64.sqrt()).abs() < 1e-9,
+                "scale {scale}: {z:?}"
+            );
+            assert!(report.optimality_residual <= 1e-9 * 2.0, "{report:?}");
         }
     }
 
