@@ -91,6 +91,15 @@ const WARM_RADIUS_FLOOR: f64 = 1e-3;
 /// Second-order corrections tried on a rejected step, for problems that take the faster
 /// steps (one for the others, and for an accepted step with a poor ratio).
 const SOC_STEPS: usize = 3;
+/// A composite step (not the full Newton step) whose trial violation exceeds this many
+/// times its linearized one (and the tolerance) takes a second-order correction however
+/// good its ratio, for problems that take the faster steps: the noisy frames' first steps
+/// are accepted with ratios near 1 and violations of `1e-3`-`4e-2`, which the next,
+/// longer step then failed on. Noisy tracked N = 100 vision frames 8.38 -> 8.03
+/// iterations, N = 25 6.36 -> 6.20; exact frames unchanged (their steps are full Newton
+/// steps; corrected, those made N = 100 frames take three iterations for more
+/// instructions, `docs/performance-history.md`, stop 29).
+const CURVED_VIOLATION: f64 = 10.0;
 
 /// The largest angle (radians) a step may turn a part of the unknowns by, through the
 /// problem's retraction ([`Problem::retract`]): the model's `theta^2 / 2` for a rotation's
@@ -1370,7 +1379,13 @@ pub fn solve<P: Problem>(
         // rows and carried to the trial point ([`Problem::transport`]: a noisy frame's steps
         // turn the coefficient pairs by up to a radian, and the rows turn with them).
         let poor = ws.fast_steps && ratio < EAGER_GROWTH_RATIO;
-        if (ratio < ACCEPT_RATIO || poor) && m > 0 && trial_merit.is_finite() {
+        // ... and (problems that take the faster steps) a composite step whose violation is
+        // mostly the constraints' curvature ([`CURVED_VIOLATION`]), however good its ratio.
+        let curved = ws.fast_steps
+            && !ws.newton_full
+            && norm(&ws.trial_constraints)
+                > CURVED_VIOLATION * linearized.max(options.constraint_tolerance);
+        if (ratio < ACCEPT_RATIO || poor || curved) && m > 0 && trial_merit.is_finite() {
             let corrections = if ws.fast_steps && ratio < ACCEPT_RATIO {
                 SOC_STEPS
             } else {
