@@ -275,9 +275,7 @@ mod tests {
     /// bend they differ by 3.5 times and no chord is tried. At N = 25, where Newton's
     /// constant grows along a solve, chord steps cost no iteration either (a chord
     /// predicted from the last two Newton steps alone, without their constants' agreement,
-    /// made one frame in two take a fifth). (The first frame after `Tracker::new` may end
-    /// with a Newton step instead: its steps take the Newton steps' multipliers, and with
-    /// them its Newton constants differ a little, for as many iterations.)
+    /// made one frame in two take a fifth).
     #[test]
     fn chord_steps_end_tracked_frames_where_newton_steps_do() {
         // The chord steps of each frame (`None`: not checked), and whether some frame must
@@ -297,12 +295,10 @@ mod tests {
             let mut newton = chord.clone();
             newton.solver.chord_steps = false;
             let mut total = 0;
-            let mut frame = 0;
             track_side_by_side(n, sensors, [&chord, &newton], |trackers, iterations| {
                 let chords = |t: &Tracker| t.history().iter().filter(|h| h.chord).count();
                 total += chords(&trackers[0]);
-                frame += 1;
-                if let (Some(expected), true) = (&expected_chords, frame > 1) {
+                if let Some(expected) = &expected_chords {
                     let history = trackers[0].history();
                     assert!(
                         expected.contains(&chords(&trackers[0])),

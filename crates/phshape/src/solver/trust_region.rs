@@ -1114,6 +1114,8 @@ pub fn solve<P: Problem>(
     if warm_chord {
         try_full = false;
     }
+    // A solve set off by the warm chord takes its full Newton steps' multipliers (below).
+    let newton_multipliers = warm_chord;
     // This iteration's step is the warm chord; after it was accepted, the longest next
     // step that keeps it in good standing ([`WARM_CHORD_CONTRACTION`]).
     let mut warm_step = false;
@@ -1515,12 +1517,13 @@ pub fn solve<P: Problem>(
             && !corrected
             && ratio > SETTLED_RATIO
             && step_norm < SETTLED_STEP * radius_before_step;
-        // From a warm start, a full Newton step's multipliers are the next iterate's (in
-        // cold solves they are a step behind the least-squares ones: a cold N = 3 vision
-        // solve took 7 iterations with them instead of 6, the public shapes' noise-aware
-        // solves 238 instead of 221).
+        // In a solve the warm chord set off, a full Newton step's multipliers are the next
+        // iterate's. (Elsewhere they are a step behind the least-squares ones: a cold N = 3
+        // vision solve took 7 iterations with them instead of 6, the public shapes'
+        // noise-aware solves 238 instead of 221, warm one-shot solves at N = 6 and 25 and
+        // the first tracked frames after `Tracker::new` one more.)
         let step_multipliers =
-            options.warm_start && accepted && full && ws.newton_full && !corrected;
+            newton_multipliers && accepted && full && ws.newton_full && !corrected;
         let chord_step = std::mem::replace(&mut chord, false);
         if accepted {
             at_start = false;
