@@ -111,10 +111,11 @@ fn position_scale_for(segments: usize) -> f64 {
 }
 
 /// [`position_scale_for`]'s factor. Measured on the noisy tracked frames of the benchmark
-/// rod (`tracking_loop noisy-sum`, `docs/performance-history.md`, stop 29): 240.6 at 1
-/// (unscaled), 215.4 at a scale of 3 for every N (but a cold N = 6 or 12 solve one more
-/// iteration), 215.2, 214.0 and 211.3 for 0.3, 0.4 and 0.5 `sqrt(N)` (0.5: a cold N = 6
-/// solve one more).
+/// rod (the iterations of `tracking_loop noisy-sum`, before stop 29's curvature
+/// corrections; `docs/performance-history.md`, stop 29): 240.6 unscaled, 215.4 at a scale
+/// of 3 for every N (but cold N = 6 and 12 solves one iteration more), 215.2, 214.0 and
+/// 211.3 for 0.3, 0.4 and 0.5 `sqrt(N)` (0.5: a cold N = 6 solve one more). The best scale
+/// grows with N (about 2 at N = 25, 5 at N = 200).
 const POSITION_SCALE_PER_ROOT_SEGMENT: f64 = 0.4;
 
 /// A storage slot of a band past the end of its matrix.

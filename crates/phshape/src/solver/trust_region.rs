@@ -237,7 +237,8 @@ impl Vectors {
 pub struct SolverWorkspace {
     x: Vec<f64>,
     multipliers: Vec<f64>,
-    /// `grad f + [J; G]^T y` at `x` for the least-squares multipliers `y`.
+    /// `grad f + [J; G]^T y` at `x` for the iterate's multipliers `y` (the least-squares
+    /// ones, or after a full Newton step of a warm-chord solve the step's).
     lagrangian_gradient: Vec<f64>,
     gradient: Vec<f64>,
     constraints: Vec<f64>,
@@ -873,9 +874,9 @@ fn evaluate<P: Problem>(
     }
     ws.normal_current = false;
     let optimality = if step_multipliers {
-        // The full Newton step's multipliers, set by the caller: as close to this
-        // iterate's as the least-squares ones (both second order in the step), for no
-        // factorization of the normal equations.
+        // The full Newton step's multipliers, set by the caller (off the solution by the
+        // square of the step, as the least-squares ones), for no factorization of the
+        // normal equations.
         let stationarity = &mut ws.lagrangian_gradient;
         stationarity.copy_from_slice(&ws.gradient);
         ws.jacobian
