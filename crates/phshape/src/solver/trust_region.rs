@@ -96,7 +96,7 @@ const SOC_STEPS: usize = 3;
 /// good its ratio, for problems that take the faster steps: the noisy frames' first steps
 /// are accepted with ratios near 1 and violations of `1e-3`-`4e-2`, which the next,
 /// longer step then failed on. Noisy tracked N = 100 vision frames 8.38 -> 8.03
-/// iterations, N = 25 6.36 -> 6.20; exact frames unchanged (their steps are full Newton
+/// iterations, N = 25 6.36 -> 6.20 (against the condition left out); exact frames unchanged (their steps are full Newton
 /// steps; corrected, those made N = 100 frames take three iterations for more
 /// instructions, `docs/performance-history.md`, stop 29).
 const CURVED_VIOLATION: f64 = 10.0;
@@ -428,9 +428,6 @@ impl SolverWorkspace {
 
     /// `|u_i d_i|_2`: the length of a step in the unknowns' natural units.
     fn natural_step_norm(&self, d: &[f64]) -> f64 {
-        if !self.scaled {
-            return norm(d);
-        }
         d.iter()
             .zip(&self.units)
             .map(|(d, u)| (d * u).powi(2))
@@ -900,7 +897,6 @@ fn natural_stationarity(ws: &mut SolverWorkspace) -> f64 {
     let Some((natural_rows, natural)) = ws.natural.as_mut().filter(|_| ws.scaled) else {
         return least_squares_stationarity(ws);
     };
-    let m = ws.multipliers.len();
     for row in 0..ws.rows.nrows() {
         let (start, values) = ws.rows.window(row);
         let (_, out) = natural_rows.window_mut(row);
@@ -913,15 +909,8 @@ fn natural_stationarity(ws: &mut SolverWorkspace) -> f64 {
     for ((g, v), u) in gradient.iter_mut().zip(&ws.gradient).zip(&ws.units) {
         *g = v / u;
     }
-    let stationarity = &mut ws.lagrangian_gradient;
-    stationarity.copy_from_slice(&ws.gradient);
-    if natural.multipliers(natural_rows, gradient, &mut ws.row_values)
-        && ws.row_values.iter().all(|v| v.is_finite())
-    {
-        ws.multipliers.copy_from_slice(&ws.row_values[..m]);
-        ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
-    }
-    ws.natural_gradient_max(&ws.lagrangian_gradient)
+    let solved = natural.multipliers(natural_rows, gradient, &mut ws.row_values);
+    take_row_values(ws, solved)
 }
 
 /// The least-squares multipliers `argmin |grad f + [J; G]^T y|` into `ws.multipliers` (the
@@ -930,14 +919,21 @@ fn natural_stationarity(ws: &mut SolverWorkspace) -> f64 {
 /// were and the gradient is `grad f`.)
 fn least_squares_stationarity(ws: &mut SolverWorkspace) -> f64 {
     current_normal(ws);
+    let solved = ws
+        .normal
+        .multipliers(&ws.rows, &ws.gradient, &mut ws.row_values);
+    take_row_values(ws, solved)
+}
+
+/// The multipliers of `[J; G]` that a least-squares solve left in `ws.row_values` (when
+/// `solved` and finite): their rows' part into `ws.multipliers`, and `grad f + [J; G]^T y`
+/// into `ws.lagrangian_gradient` (`grad f` otherwise); returns its largest entry in natural
+/// units.
+fn take_row_values(ws: &mut SolverWorkspace, solved: bool) -> f64 {
     let m = ws.multipliers.len();
     let stationarity = &mut ws.lagrangian_gradient;
     stationarity.copy_from_slice(&ws.gradient);
-    if ws
-        .normal
-        .multipliers(&ws.rows, &ws.gradient, &mut ws.row_values)
-        && ws.row_values.iter().all(|v| v.is_finite())
-    {
+    if solved && ws.row_values.iter().all(|v| v.is_finite()) {
         ws.multipliers.copy_from_slice(&ws.row_values[..m]);
         ws.rows.tr_mul_vec_add(&ws.row_values, 1.0, stationarity);
     }
@@ -1434,10 +1430,14 @@ pub fn solve<P: Problem>(
             }
         }
         let accepted = ratio >= ACCEPT_RATIO;
+        let step_norm = norm(&ws.vectors.d);
         // (The Newton constants of the chord steps in natural units.)
-        let natural_step = ws.natural_step_norm(&ws.vectors.d);
+        let natural_step = if ws.scaled {
+            ws.natural_step_norm(&ws.vectors.d)
+        } else {
+            step_norm
+        };
         let vec = &mut ws.vectors;
-        let step_norm = norm(&vec.d);
         let grow_at = if ws.fast_steps {
             EAGER_GROWTH_RATIO
         } else {
