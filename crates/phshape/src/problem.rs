@@ -16,6 +16,7 @@ use crate::quadratic::LocalQuadratic;
 use crate::solver::{Chain, Hessian, Problem, RowWindows, SymmetricBand, SymmetricSink};
 use nalgebra::DMatrix;
 use std::cell::RefCell;
+use std::sync::Arc;
 
 mod curvature;
 mod formulation;
@@ -81,10 +82,13 @@ impl std::fmt::Display for ConstraintKind {
 
 /// The data-independent forms of a layout, built once per thread and reused: the segment
 /// lengths, displacements and energy terms (assembly dominated the cost of small solves).
+/// The forms problems only read are shared with them: the energy terms, and the
+/// displacement of every segment, a marker link's when its knot and the one before are
+/// seen (building the links' forms was a tenth of a one-shot N = 100 vision solve).
 struct Templates {
     lengths: Vec<LocalQuadratic>,
-    displacements: Vec<[LocalQuadratic; 3]>,
-    energy: Vec<LocalQuadratic>,
+    displacements: Vec<Arc<[LocalQuadratic; 3]>>,
+    energy: Arc<[LocalQuadratic]>,
 }
 
 impl Templates {
@@ -97,7 +101,7 @@ impl Templates {
                 .collect(),
             displacements: segments
                 .clone()
-                .map(|i| displacement_between_knots(layout, i - 1, i))
+                .map(|i| Arc::new(displacement_between_knots(layout, i - 1, i)))
                 .collect(),
             energy: segments.map(|i| bending_energy(layout, i)).collect(),
         }
@@ -122,18 +126,22 @@ impl Templates {
         })
     }
 
-    /// `p_to - p_from` as three forms: the sum of the segment templates in between.
-    fn displacement(&self, layout: Layout, from: usize, to: usize) -> [LocalQuadratic; 3] {
+    /// `p_to - p_from` as three forms: the sum of the segment templates in between (the
+    /// template itself for one segment).
+    fn displacement(&self, layout: Layout, from: usize, to: usize) -> Arc<[LocalQuadratic; 3]> {
+        if to == from + 1 {
+            return Arc::clone(&self.displacements[from]);
+        }
         let block = layout.mode.block_size();
         let window = |_| LocalQuadratic::zeros(from * block, (to - from + 2) * block);
         let mut forms: [LocalQuadratic; 3] = std::array::from_fn(window);
         for segment in from..to {
-            for (form, part) in forms.iter_mut().zip(&self.displacements[segment]) {
+            for (form, part) in forms.iter_mut().zip(self.displacements[segment].iter()) {
                 form.add_scaled(1.0, part);
             }
         }
         set_closed_forms(layout, to - from, &mut forms);
-        forms
+        Arc::new(forms)
     }
 }
 
@@ -349,7 +357,7 @@ struct Markers {
     axes: usize,
     /// Per active marker: its index in `knots` and the displacement forms from the previous
     /// active marker's knot (or the curve's start).
-    links: Vec<(usize, [LocalQuadratic; 3])>,
+    links: Vec<(usize, Arc<[LocalQuadratic; 3]>)>,
     /// The residuals per link and coordinate, then their weighted suffix sums.
     scratch: RefCell<Vec<f64>>,
     /// The links' values at the last point they were evaluated at.
@@ -609,7 +617,8 @@ impl Markers {
 #[derive(Clone)]
 pub(crate) struct ReconstructionProblem {
     layout: Layout,
-    energy: Vec<LocalQuadratic>,
+    /// The terms of eq. 13, shared with the layout's templates.
+    energy: Arc<[LocalQuadratic]>,
     energy_weight: f64,
     /// Quadrature nodes of the elastic energy `integral kappa^2 ds` and their common weight
     /// ([`Energy::Elastic`]; empty otherwise).
@@ -667,7 +676,7 @@ impl ReconstructionProblem {
     ) -> Self {
         let n = layout.num_segments;
         let templates = Templates::of(layout);
-        let energy = templates.energy.clone();
+        let energy = Arc::clone(&templates.energy);
         debug_assert_eq!(energy.len(), n);
         let mut constraints = Vec::new();
         let mut kinds = Vec::new();
@@ -688,7 +697,7 @@ impl ReconstructionProblem {
                 let chord = (measurements.position_mm(to).expect("seen")
                     - measurements.position_mm(from).expect("seen"))
                     / unit_mm;
-                let forms = templates.displacement(layout, from, to);
+                let forms = Arc::unwrap_or_clone(templates.displacement(layout, from, to));
                 for (axis, mut form) in forms.into_iter().enumerate().take(axes) {
                     form.add_constant(-chord[axis]);
                     constraints.push(form);
@@ -1022,7 +1031,7 @@ impl ReconstructionProblem {
 
     /// [`Self::add_local_objective_hessian`]'s terms, summed.
     fn add_local_objective_terms(&self, x: &[f64], sink: &mut impl SymmetricSink, curvature: bool) {
-        for q in &self.energy {
+        for q in self.energy.iter() {
             q.add_hessian(self.energy_weight, sink);
         }
         for e in &self.elastic {
@@ -1194,7 +1203,7 @@ impl Problem for ReconstructionProblem {
 
     fn objective_gradient(&self, x: &[f64], gradient: &mut [f64]) {
         gradient.fill(0.0);
-        for q in &self.energy {
+        for q in self.energy.iter() {
             q.add_gradient(x, self.energy_weight, gradient);
         }
         for e in &self.elastic {
@@ -1400,7 +1409,7 @@ impl Problem for ReconstructionProblem {
         let mut moved = [0.0; 3];
         let mut largest = 0.0f64;
         for forms in &templates.displacements {
-            for (m, form) in moved.iter_mut().zip(forms) {
+            for (m, form) in moved.iter_mut().zip(forms.iter()) {
                 *m += form.directional_derivative(x, d);
             }
             largest = largest.max(moved.iter().map(|m| m * m).sum::<f64>());

@@ -62,7 +62,7 @@ fn overlap_dot(su: usize, u: &[f64], sv: usize, v: &[f64]) -> f64 {
 /// One entry of the band of `J J^T` (sorted order) whose two rows overlap: the dot product
 /// of `len` values of each, from `first` and `second` in the rows' value storage
 /// ([`RowWindows::values`]), stored at `target` of the band's storage.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 struct GramEntry {
     target: usize,
     first: usize,
@@ -96,6 +96,10 @@ pub(super) struct NormalEquations {
     /// `gram` sorted by the products' lengths: each length's entries end at its `usize`
     /// (the rows' windows have a few lengths, and a product of a fixed length is unrolled).
     gram_lengths: Vec<(usize, usize)>,
+    /// The entries in the order they are found, and where each length's run starts, while
+    /// `gram` is sorted.
+    gram_found: Vec<GramEntry>,
+    gram_run_starts: Vec<usize>,
     normal: Option<SymmetricBand>,
     cholesky: BandCholesky,
     ok: bool,
@@ -159,19 +163,22 @@ impl NormalEquations {
                 // Room for the band's entries with the margin, so that a moving gauge row
                 // does not allocate.
                 self.gram.reserve(r * (bandwidth + 1 + BAND_MARGIN));
+                self.gram_found.reserve(r * (bandwidth + 1 + BAND_MARGIN));
                 self.gram_lengths.reserve(a.max_window() + 1 + BAND_MARGIN);
+                self.gram_run_starts
+                    .reserve(a.max_window() + 2 + BAND_MARGIN);
             }
         }
         // (The reshaped band is zero: the factorizations write only the entries below.)
         let normal = self.normal.as_ref().expect("shaped");
-        self.gram.clear();
+        self.gram_found.clear();
         for p in 0..r {
             let (sp, wp) = a.window(self.order[p]);
             for q in p..(p + bandwidth + 1).min(r) {
                 let (sq, wq) = a.window(self.order[q]);
                 let (lo, hi) = (sp.max(sq), (sp + wp.len()).min(sq + wq.len()));
                 if lo < hi {
-                    self.gram.push(GramEntry {
+                    self.gram_found.push(GramEntry {
                         target: normal.storage_index(q, p),
                         first: a.value_offset(self.order[p]) + lo - sp,
                         second: a.value_offset(self.order[q]) + lo - sq,
@@ -180,22 +187,49 @@ impl NormalEquations {
                 }
             }
         }
-        // (Each entry writes its own place: their order does not change the values. An
-        // unstable sort does not allocate.)
-        self.gram.sort_unstable_by_key(|e| (e.len, e.target));
-        self.gram_lengths.clear();
-        for (k, e) in self.gram.iter().enumerate() {
-            match self.gram_lengths.last_mut() {
-                Some((len, end)) if *len == e.len => *end = k + 1,
-                _ => self.gram_lengths.push((e.len, k + 1)),
-            }
-        }
+        self.sort_gram_by_length();
+        self.size_vectors(r, a.ncols());
+    }
+
+    /// The vectors of `r` band rows (`border` past them) and `ncols` columns.
+    fn size_vectors(&mut self, r: usize, ncols: usize) {
+        let border = self.border;
         self.sorted.resize(r, 0.0);
         self.rows.resize(r + border, 0.0);
         self.coupling.resize(r, 0.0);
         self.coupling_solved.resize(r, 0.0);
         self.solution.resize(r + border, 0.0);
-        self.columns.resize(a.ncols(), 0.0);
+        self.columns.resize(ncols, 0.0);
+    }
+
+    /// `gram_found` into `gram`, by the products' lengths, and `gram_lengths`: a counting
+    /// sort, stable, so that each length's entries keep the increasing targets they were
+    /// found in (the order of a comparison sort by length and target, which took 60 % of
+    /// this ordering at N = 100). Each entry writes its own place: the order does not
+    /// change the values.
+    fn sort_gram_by_length(&mut self) {
+        let longest = self.gram_found.iter().map(|e| e.len).max().unwrap_or(0);
+        let starts = &mut self.gram_run_starts;
+        starts.clear();
+        starts.resize(longest + 2, 0);
+        for e in &self.gram_found {
+            starts[e.len + 1] += 1;
+        }
+        self.gram_lengths.clear();
+        for len in 0..=longest {
+            let count = starts[len + 1];
+            starts[len + 1] += starts[len];
+            if count > 0 {
+                self.gram_lengths.push((len, starts[len + 1]));
+            }
+        }
+        self.gram.clear();
+        self.gram
+            .resize(self.gram_found.len(), GramEntry::default());
+        for e in &self.gram_found {
+            self.gram[starts[e.len]] = *e;
+            starts[e.len] += 1;
+        }
     }
 
     /// Orders the rows `a` (the last `border` of them dense) and sizes every buffer for them
@@ -203,11 +237,54 @@ impl NormalEquations {
     pub fn prepare(&mut self, a: &RowWindows, border: usize) {
         if a.nrows() > 0 {
             self.reorder(a, border);
-            self.input.resize(a.nrows(), 0.0);
-            self.factored_values.reserve(a.values().len());
-            self.cholesky
-                .prepare(self.normal.as_ref().expect("ordered"));
+            self.size_factorization(a);
         }
+    }
+
+    /// [`Self::prepare`] for rows `a` of the windows `ordered` was prepared for (the same
+    /// rows in other units): the order and the band's entries are copied, not found again
+    /// (finding them was 4 % of a one-shot N = 100 vision solve).
+    pub fn prepare_as(&mut self, ordered: &Self, a: &RowWindows, border: usize) {
+        let r = a.nrows().saturating_sub(border);
+        let Some(band) = ordered
+            .normal
+            .as_ref()
+            .filter(|_| ordered.border == border && ordered.starts.len() == r)
+        else {
+            return self.prepare(a, border);
+        };
+        debug_assert!((0..r).all(|i| {
+            let (start, values) = a.window(i);
+            (start, values.len()) == (ordered.starts[i], ordered.lens[i])
+        }));
+        self.border = border;
+        // (With the capacities `reorder` reserves, so that a later reordering does not
+        // allocate either.)
+        fn copy<T: Clone>(to: &mut Vec<T>, from: &Vec<T>) {
+            to.reserve(from.capacity());
+            to.clone_from(from);
+        }
+        copy(&mut self.order, &ordered.order);
+        copy(&mut self.starts, &ordered.starts);
+        copy(&mut self.lens, &ordered.lens);
+        copy(&mut self.gram, &ordered.gram);
+        copy(&mut self.gram_lengths, &ordered.gram_lengths);
+        self.gram_found.reserve(ordered.gram_found.capacity());
+        self.gram_run_starts
+            .reserve(ordered.gram_run_starts.capacity());
+        let mut normal = SymmetricBand::zeros(band.dim(), band.bandwidth());
+        normal.reserve_bandwidth(BAND_MARGIN);
+        self.normal = Some(normal);
+        self.size_vectors(r, a.ncols());
+        self.size_factorization(a);
+    }
+
+    /// The buffers of a factorization of the ordered rows `a`.
+    fn size_factorization(&mut self, a: &RowWindows) {
+        self.input.resize(a.nrows(), 0.0);
+        self.factored_values.reserve(a.values().len());
+        self.cholesky
+            .prepare(self.normal.as_ref().expect("ordered"));
     }
 
     /// The normal equations for the rows `a` (the last `border` of them dense), factored
@@ -1669,12 +1746,9 @@ mod tests {
         assert!(stationarity(&mut normal, &a, &g) > 1e-6);
     }
 
-    /// The normal equations of rows whose windows have lengths from 1 to 31 (the products'
-    /// fixed-length loops up to 24, the general one past them) give the least-squares
-    /// multipliers of the dense algebra.
-    #[test]
-    fn normal_equations_of_every_window_length_match_the_dense_solve() {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(51);
+    /// 31 random rows of 60 columns, their windows of every length from 1 to 31, unsorted.
+    fn rows_of_every_window_length(seed: u64) -> RowWindows {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let n = 60;
         let windows: Vec<(usize, usize)> = (0..31)
             .map(|k| {
@@ -1688,6 +1762,16 @@ mod tests {
                 *v = rng.gen_range(-1.0..1.0);
             }
         }
+        a
+    }
+
+    /// The normal equations of rows whose windows have lengths from 1 to 31 (the products'
+    /// fixed-length loops up to 24, the general one past them) give the least-squares
+    /// multipliers of the dense algebra.
+    #[test]
+    fn normal_equations_of_every_window_length_match_the_dense_solve() {
+        let a = rows_of_every_window_length(51);
+        let n = a.ncols();
         let g: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
         let mut normal = NormalEquations::default();
         normal.factor(&a, 0);
@@ -1702,6 +1786,52 @@ mod tests {
             .solve(&(-(&dense * DVector::from_column_slice(&g))));
         let error = (DVector::from_vec(y) - &expected).amax();
         assert!(error < 1e-10 * expected.amax(), "{error}");
+    }
+
+    /// The band's entries come out by length as a comparison sort orders them (length,
+    /// then target); normal equations prepared as others, for the same windows in other
+    /// units, solve as those prepared on their own, to the bit.
+    #[test]
+    fn normal_equations_prepared_as_others_match_their_own_ordering() {
+        let a = rows_of_every_window_length(52);
+        let n = a.ncols();
+        let mut ordered = NormalEquations::default();
+        ordered.prepare(&a, 0);
+        let key = |e: &GramEntry| (e.len, e.target);
+        let mut compared = ordered.gram_found.clone();
+        compared.sort_unstable_by_key(key);
+        assert_eq!(
+            ordered.gram.iter().map(key).collect::<Vec<_>>(),
+            compared.iter().map(key).collect::<Vec<_>>()
+        );
+        assert!(
+            ordered.gram_lengths.len() > 10,
+            "{:?}",
+            ordered.gram_lengths
+        );
+        // The same windows in other units.
+        let mut b = a.clone();
+        for k in 0..b.nrows() {
+            let (start, values) = b.window_mut(k);
+            for (j, v) in values.iter_mut().enumerate() {
+                *v *= 1.0 + 0.05 * ((start + j) % 7) as f64;
+            }
+        }
+        let g: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+        let mut copied = NormalEquations::default();
+        copied.prepare_as(&ordered, &b, 0);
+        let mut own = NormalEquations::default();
+        own.prepare(&b, 0);
+        let solve = |normal: &mut NormalEquations| {
+            normal.factor(&b, 0);
+            assert!(normal.is_ok());
+            let mut y = vec![0.0; b.nrows()];
+            assert!(normal.multipliers(&b, &g, &mut y));
+            y
+        };
+        let (y_copied, y_own) = (solve(&mut copied), solve(&mut own));
+        assert!(y_copied.iter().any(|&v| v != 0.0));
+        assert_eq!(y_copied, y_own);
     }
 
     #[test]

@@ -339,7 +339,7 @@ impl SolverWorkspace {
         problem.unknown_units(&mut units);
         let natural = units.iter().any(|&u| u != 1.0).then(|| {
             let mut natural = NormalEquations::default();
-            natural.prepare(&rows, usize::from(orbit.is_some()));
+            natural.prepare_as(&normal, &rows, usize::from(orbit.is_some()));
             (rows.clone(), natural)
         });
         let mut kkt = LiftedKkt::default();
