@@ -16,6 +16,21 @@ use crate::solver::{self, IterationRecord, Problem, SolverOptions, SolverReport,
 /// Markers from which a problem is solved lifted.
 const LIFT_MIN_MARKERS: usize = 4;
 
+thread_local! {
+    /// The workspace of this thread's last finished formulation ([`Formulation::into_problem`]),
+    /// whose buffers the next one takes ([`SolverWorkspace::renew`]).
+    static SPARE_WORKSPACE: std::cell::RefCell<Option<SolverWorkspace>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// A workspace for `problem`: the spare one renewed, or a new one.
+fn workspace_for(problem: &impl Problem) -> SolverWorkspace {
+    match SPARE_WORKSPACE.with(|spare| spare.borrow_mut().take()) {
+        Some(spare) => spare.renew(problem),
+        None => SolverWorkspace::new(problem),
+    }
+}
+
 // One per solve or tracker: the variants' sizes do not matter.
 #[allow(clippy::large_enum_variant)]
 enum Form {
@@ -39,14 +54,14 @@ impl Formulation {
         if problem.markers.links.len() >= LIFT_MIN_MARKERS {
             let lifted = LiftedProblem::new(problem);
             Self {
-                workspace: SolverWorkspace::new(&lifted),
+                workspace: workspace_for(&lifted),
                 lifted_start: vec![0.0; lifted.num_variables()],
                 solution: vec![0.0; n],
                 form: Form::Lifted(lifted),
             }
         } else {
             Self {
-                workspace: SolverWorkspace::new(&problem),
+                workspace: workspace_for(&problem),
                 lifted_start: Vec::new(),
                 solution: Vec::new(),
                 form: Form::Coefficients(problem),
@@ -126,8 +141,10 @@ impl Formulation {
         }
     }
 
-    /// The coefficient problem, markers in its objective.
+    /// The coefficient problem, markers in its objective; the workspace is kept for the
+    /// thread's next formulation.
     pub fn into_problem(self) -> ReconstructionProblem {
+        SPARE_WORKSPACE.with(|spare| *spare.borrow_mut() = Some(self.workspace));
         match self.form {
             Form::Coefficients(problem) => problem,
             Form::Lifted(lifted) => lifted.into_inner(),
@@ -162,6 +179,52 @@ mod tests {
             selection,
             &NoiseModel::default(),
         ))
+    }
+
+    /// A formulation solves in the workspace of another one's solve (renewed) as in a new
+    /// workspace, to the bit: in the problems' order below, each is solved after one of
+    /// another size, sensor set or form (lifted or not), or after itself.
+    #[test]
+    fn a_renewed_workspace_solves_as_a_new_one() {
+        let solve = |(n, sensors): (usize, Sensors)| {
+            let mut formulation = formulation(n, sensors);
+            let start: Vec<f64> = (0..4 * (n + 2))
+                .map(|i| 0.5 + 0.1 * (i as f64).sin())
+                .collect();
+            let options = SolverOptions {
+                record_history: true,
+                ..SolverOptions::default()
+            };
+            let report = formulation.solve(&start, &options);
+            let solved = (
+                format!("{report:?} {:?}", formulation.history()),
+                formulation.solution().to_vec(),
+                formulation.multipliers().to_vec(),
+            );
+            formulation.into_problem();
+            (report.termination, solved)
+        };
+        let cases = [
+            (6, Sensors::Fusion),
+            (3, Sensors::Vision),
+            (12, Sensors::Vision),
+            (12, Sensors::Imu),
+            (6, Sensors::Fusion),
+            (6, Sensors::Fusion),
+            (25, Sensors::Vision),
+            (6, Sensors::P23),
+        ];
+        let mut converged = 0;
+        for pair in cases.windows(2) {
+            SPARE_WORKSPACE.with(|spare| spare.borrow_mut().take());
+            let (termination, new) = solve(pair[1]);
+            solve(pair[0]);
+            assert!(SPARE_WORKSPACE.with(|spare| spare.borrow().is_some()));
+            let (_, renewed) = solve(pair[1]);
+            assert!(new == renewed, "{:?} after {:?}", pair[1], pair[0]);
+            converged += usize::from(termination == Termination::Converged);
+        }
+        assert!(converged >= 5, "{converged} of 7 converged");
     }
 
     #[test]

@@ -154,21 +154,7 @@ impl NormalEquations {
             let reach = self.order[p..].partition_point(|&i| self.starts[i] < end);
             bandwidth = bandwidth.max(reach.saturating_sub(1));
         }
-        match &mut self.normal {
-            Some(normal) => normal.reshape(r, bandwidth),
-            slot => {
-                let mut normal = SymmetricBand::zeros(r, bandwidth);
-                normal.reserve_bandwidth(BAND_MARGIN);
-                *slot = Some(normal);
-                // Room for the band's entries with the margin, so that a moving gauge row
-                // does not allocate.
-                self.gram.reserve(r * (bandwidth + 1 + BAND_MARGIN));
-                self.gram_found.reserve(r * (bandwidth + 1 + BAND_MARGIN));
-                self.gram_lengths.reserve(a.max_window() + 1 + BAND_MARGIN);
-                self.gram_run_starts
-                    .reserve(a.max_window() + 2 + BAND_MARGIN);
-            }
-        }
+        self.shape_band(r, bandwidth);
         // (The reshaped band is zero: the factorizations write only the entries below.)
         let normal = self.normal.as_ref().expect("shaped");
         self.gram_found.clear();
@@ -189,6 +175,30 @@ impl NormalEquations {
         }
         self.sort_gram_by_length();
         self.size_vectors(r, a.ncols());
+    }
+
+    /// The band of `J J^T`, zero, for `r` rows of the given bandwidth.
+    fn shape_band(&mut self, r: usize, bandwidth: usize) {
+        match &mut self.normal {
+            Some(normal) => normal.reshape(r, bandwidth),
+            slot => *slot = Some(SymmetricBand::zeros(r, bandwidth)),
+        }
+    }
+
+    /// Room for the rows `a` as ordered with a bandwidth `BAND_MARGIN` wider, so that a
+    /// moving gauge row does not allocate ([`Self::prepare`]: a workspace's tracked
+    /// frames reorder only for it).
+    fn reserve_margin(&mut self, a: &RowWindows) {
+        fn reserve_total<T>(v: &mut Vec<T>, capacity: usize) {
+            v.reserve(capacity.saturating_sub(v.len()));
+        }
+        let normal = self.normal.as_mut().expect("ordered");
+        let entries = normal.dim() * (normal.bandwidth() + 1 + BAND_MARGIN);
+        normal.reserve_bandwidth(BAND_MARGIN);
+        reserve_total(&mut self.gram, entries);
+        reserve_total(&mut self.gram_found, entries);
+        reserve_total(&mut self.gram_lengths, a.max_window() + 1 + BAND_MARGIN);
+        reserve_total(&mut self.gram_run_starts, a.max_window() + 2 + BAND_MARGIN);
     }
 
     /// The vectors of `r` band rows (`border` past them) and `ncols` columns.
@@ -237,6 +247,7 @@ impl NormalEquations {
     pub fn prepare(&mut self, a: &RowWindows, border: usize) {
         if a.nrows() > 0 {
             self.reorder(a, border);
+            self.reserve_margin(a);
             self.size_factorization(a);
         }
     }
@@ -258,25 +269,23 @@ impl NormalEquations {
             (start, values.len()) == (ordered.starts[i], ordered.lens[i])
         }));
         self.border = border;
-        // (With the capacities `reorder` reserves, so that a later reordering does not
-        // allocate either.)
-        fn copy<T: Clone>(to: &mut Vec<T>, from: &Vec<T>) {
-            to.reserve(from.capacity());
-            to.clone_from(from);
-        }
-        copy(&mut self.order, &ordered.order);
-        copy(&mut self.starts, &ordered.starts);
-        copy(&mut self.lens, &ordered.lens);
-        copy(&mut self.gram, &ordered.gram);
-        copy(&mut self.gram_lengths, &ordered.gram_lengths);
-        self.gram_found.reserve(ordered.gram_found.capacity());
-        self.gram_run_starts
-            .reserve(ordered.gram_run_starts.capacity());
-        let mut normal = SymmetricBand::zeros(band.dim(), band.bandwidth());
-        normal.reserve_bandwidth(BAND_MARGIN);
-        self.normal = Some(normal);
+        self.order.clone_from(&ordered.order);
+        self.starts.clone_from(&ordered.starts);
+        self.lens.clone_from(&ordered.lens);
+        self.gram.clone_from(&ordered.gram);
+        self.gram_lengths.clone_from(&ordered.gram_lengths);
+        self.shape_band(band.dim(), band.bandwidth());
+        self.reserve_margin(a);
         self.size_vectors(r, a.ncols());
         self.size_factorization(a);
+    }
+
+    /// Drops the last factorization (its order is kept: [`Self::prepare`] keeps it only for
+    /// rows of the same windows).
+    pub fn forget_factorization(&mut self) {
+        self.ok = false;
+        self.factored_values.clear();
+        self.shift = 0.0;
     }
 
     /// The buffers of a factorization of the ordered rows `a`.
@@ -858,6 +867,17 @@ impl LiftedKkt {
                 }
             }
         }
+    }
+
+    /// Drops the order, the plans and the factorization (not their buffers): the next
+    /// [`Self::prepare`] makes them anew.
+    pub fn forget(&mut self) {
+        self.signature.clear();
+        self.planned = false;
+        self.ok = false;
+        // (As new: the next order reserves its margin.)
+        self.bandwidth = 0;
+        self.work.clear();
     }
 
     /// Orders the system and sizes every buffer for it (done by the first factorization

@@ -301,9 +301,48 @@ pub struct SolverWorkspace {
     history: Vec<IterationRecord>,
 }
 
+/// The parts of a workspace whose buffers are the largest (a one-shot N = 100 solve's
+/// band factorizations and their plans, a few MB), handed from one workspace to the next
+/// by [`SolverWorkspace::renew`].
+#[derive(Default)]
+struct LargeParts {
+    normal: NormalEquations,
+    natural: NormalEquations,
+    kkt: LiftedKkt,
+    restoration_factor: BandCholesky,
+}
+
 impl SolverWorkspace {
     /// Buffers for `problem`'s dimensions and sparsity.
     pub fn new(problem: &impl Problem) -> Self {
+        Self::with_parts(problem, LargeParts::default())
+    }
+
+    /// A workspace for `problem` in this one's largest buffers: what [`Self::new`] makes,
+    /// solving as a new one does (no factorization, plan or start of this one's solves is
+    /// kept; a row ordering only where the rows' windows are the same), without the
+    /// allocations. One-shot solves take it: allocating and freeing those buffers cost
+    /// them page faults, up to half their time at N = 100.
+    pub fn renew(self, problem: &impl Problem) -> Self {
+        let mut parts = LargeParts {
+            normal: self.normal,
+            natural: self.natural.map(|(_, natural)| natural).unwrap_or_default(),
+            kkt: self.kkt,
+            restoration_factor: self.restoration_factor,
+        };
+        parts.normal.forget_factorization();
+        parts.natural.forget_factorization();
+        parts.kkt.forget();
+        Self::with_parts(problem, parts)
+    }
+
+    fn with_parts(problem: &impl Problem, parts: LargeParts) -> Self {
+        let LargeParts {
+            mut normal,
+            natural: mut natural_normal,
+            mut kkt,
+            mut restoration_factor,
+        } = parts;
         let (n, m, g) = (
             problem.num_variables(),
             problem.num_constraints(),
@@ -333,19 +372,15 @@ impl SolverWorkspace {
         let kkt_rows = RowWindows::new(n, windows(false));
         let restoration_band = kkt_rows.max_window().saturating_sub(1);
         let hessian = problem.hessian_pattern();
-        let mut normal = NormalEquations::default();
         normal.prepare(&rows, usize::from(orbit.is_some()));
         let mut units = vec![1.0; n];
         problem.unknown_units(&mut units);
         let natural = units.iter().any(|&u| u != 1.0).then(|| {
-            let mut natural = NormalEquations::default();
-            natural.prepare_as(&normal, &rows, usize::from(orbit.is_some()));
-            (rows.clone(), natural)
+            natural_normal.prepare_as(&normal, &rows, usize::from(orbit.is_some()));
+            (rows.clone(), natural_normal)
         });
-        let mut kkt = LiftedKkt::default();
         kkt.prepare(&hessian, &kkt_rows, orbit.is_some());
         let restoration = SymmetricBand::zeros(n, restoration_band);
-        let mut restoration_factor = BandCholesky::default();
         restoration_factor.prepare(&restoration);
         Self {
             x: vec![0.0; n],
