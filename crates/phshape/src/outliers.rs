@@ -103,15 +103,7 @@ pub(crate) fn check_sensors(
     if r == 0 {
         return Vec::new();
     }
-    let hat = &jacobian * covariance * jacobian.transpose();
-    let used: Vec<bool> = rows.iter().map(|(s, _)| !rejected.contains(s)).collect();
-    let mut m: DMatrix<f64> = DMatrix::identity(r, r);
-    for i in 0..r {
-        for j in (0..r).filter(|&j| used[j]) {
-            m[(i, j)] -= hat[(i, j)];
-        }
-    }
-    let residual_covariance: DMatrix<f64> = &m * m.transpose();
+    let m = residual_map(&jacobian, covariance, |j| !rejected.contains(&rows[j].0));
     let mut checks = Vec::new();
     let mut start = 0;
     while start < r {
@@ -122,9 +114,9 @@ pub(crate) fn check_sensors(
                 .take_while(|(s, _)| *s == sensor)
                 .count();
         let d = end - start;
-        let block = residual_covariance
-            .view((start, start), (d, d))
-            .into_owned();
+        // `C_s = (M M^T)_ss`, the block alone.
+        let rows_s = m.rows(start, d);
+        let block = rows_s * rows_s.transpose();
         let values: Vec<f64> = rows[start..end].iter().map(|(_, v)| *v).collect();
         let eigen = SymmetricEigen::new((&block + block.transpose()) * 0.5);
         let mut statistic = 0.0;
@@ -150,6 +142,22 @@ pub(crate) fn check_sensors(
         start = end;
     }
     checks
+}
+
+/// `M = I - K P` with `K = J Sigma J^T` ([module docs](self)), `P` keeping the columns of
+/// the sensor rows `used` says.
+fn residual_map(
+    jacobian: &DMatrix<f64>,
+    covariance: &DMatrix<f64>,
+    used: impl Fn(usize) -> bool,
+) -> DMatrix<f64> {
+    let hat = jacobian * covariance * jacobian.transpose();
+    let r = hat.nrows();
+    let mut m = DMatrix::identity(r, r);
+    for j in (0..r).filter(|&j| used(j)) {
+        m.column_mut(j).axpy(-1.0, &hat.column(j), 1.0);
+    }
+    m
 }
 
 /// `P(X >= t)` for `X` chi-square with `dof` degrees of freedom (1 for `dof = 0`), from

@@ -19,6 +19,7 @@
 
 use crate::layout::Layout;
 use crate::problem::ReconstructionProblem;
+use crate::solver::constrained_covariance;
 use crate::spline::PhSpline;
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 
@@ -101,6 +102,43 @@ fn floored_inverse(eigen: &SymmetricEigen<f64, nalgebra::Dyn>) -> DMatrix<f64> {
     scaled * v.transpose()
 }
 
+/// `Sigma_x` by the null-space basis of `[J; G]` at `x` and the dense reduced Hessian:
+/// `hessian` (the Lagrangian's) where it is positive definite on the tangent space, else
+/// the Gauss-Newton Hessian (written into `hessian`), eigenvalues floored at
+/// [`INFORMATION_FLOOR`]. `O(n^3)`: for what the band route cannot certify.
+fn dense_covariance(
+    problem: &ReconstructionProblem,
+    x: &[f64],
+    hessian: &mut crate::solver::Hessian,
+) -> DMatrix<f64> {
+    use crate::solver::Problem;
+    let (n, m, g) = (
+        problem.num_variables(),
+        problem.num_constraints(),
+        problem.num_gauge_rows(),
+    );
+    let mut jacobian = problem.jacobian_pattern();
+    problem.constraint_jacobian(x, &mut jacobian);
+    let mut gauge = problem.gauge_pattern();
+    problem.gauge_rows(x, &mut gauge);
+    let mut a = DMatrix::zeros(m + g, n);
+    a.view_mut((0, 0), (m, n)).copy_from(&jacobian.to_dense());
+    a.view_mut((m, 0), (g, n)).copy_from(&gauge.to_dense());
+    let z = null_space_basis(&a);
+    let reduced = reduced_matrix(&hessian.to_dense(), &z);
+    let inverse = certified_inverse(&reduced).unwrap_or_else(|| {
+        // One decomposition for the test and the inverse.
+        let eigen = spectrum(&reduced);
+        if positive_definite(&eigen) {
+            floored_inverse(&eigen)
+        } else {
+            problem.gauss_newton_hessian(x, hessian);
+            floored_inverse(&spectrum(&reduced_matrix(&hessian.to_dense(), &z)))
+        }
+    });
+    &z * inverse * z.transpose()
+}
+
 /// The Gaussian (Laplace) approximation of the posterior of a noise-aware estimate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Posterior {
@@ -123,36 +161,16 @@ impl Posterior {
         base_mm: Vector3<f64>,
     ) -> Self {
         use crate::solver::Problem;
-        let (n, m, g) = (
-            problem.num_variables(),
-            problem.num_constraints(),
-            problem.num_gauge_rows(),
-        );
-        let mut jacobian = problem.jacobian_pattern();
-        problem.constraint_jacobian(x, &mut jacobian);
-        let mut gauge = problem.gauge_pattern();
-        problem.gauge_rows(x, &mut gauge);
-        let mut a = DMatrix::zeros(m + g, n);
-        a.view_mut((0, 0), (m, n)).copy_from(&jacobian.to_dense());
-        a.view_mut((m, 0), (g, n)).copy_from(&gauge.to_dense());
-        let z = null_space_basis(&a);
         // The exact Hessian of the Lagrangian is the curvature of the log posterior on the
         // constraint manifold; at a saddle or an unconverged iterate it may be indefinite
         // there, and the Gauss-Newton information (always semidefinite) stands in.
         let mut structured = problem.hessian_pattern();
         problem.lagrangian_hessian(x, multipliers, &mut structured);
-        let reduced = reduced_matrix(&structured.to_dense(), &z);
-        let inverse = certified_inverse(&reduced).unwrap_or_else(|| {
-            // One decomposition for the test and the inverse.
-            let eigen = spectrum(&reduced);
-            if positive_definite(&eigen) {
-                floored_inverse(&eigen)
-            } else {
-                problem.gauss_newton_hessian(x, &mut structured);
-                floored_inverse(&spectrum(&reduced_matrix(&structured.to_dense(), &z)))
-            }
-        });
-        let covariance = &z * inverse * z.transpose();
+        // From the band factorization of the KKT matrix when it certifies the Hessian
+        // positive definite on the constraints' tangent space; the dense route otherwise
+        // (with the Gauss-Newton fallback, and the floor on directions nothing determines).
+        let covariance = constrained_covariance(problem, x, &structured)
+            .unwrap_or_else(|| dense_covariance(problem, x, &mut structured));
         Self {
             layout: problem.layout(),
             unit_mm,
@@ -259,6 +277,67 @@ mod tests {
             assert_eq!(z.ncols(), 3, "gap {gap}");
             assert!((z.tr_mul(&z) - DMatrix::identity(3, 3)).amax() < 1e-12);
             assert!((&twice * &z).amax() < 1e-6, "gap {gap}");
+        }
+    }
+
+    /// On solved reconstructions (coefficient form, markers in the chain) the band route
+    /// certifies the Hessian and gives the dense route's covariance.
+    #[test]
+    fn the_band_covariance_is_the_dense_one_on_reconstructions() {
+        use crate::benchmark::{estimate_only, rod, Sensors};
+        use crate::layout::Mode;
+        use crate::problem::{Formulation, Selection};
+        use crate::solver::{Problem, SolverOptions, Termination};
+        for (n, sensors) in [
+            (3, Sensors::Vision),
+            (3, Sensors::P23),
+            (6, Sensors::Fusion),
+            (12, Sensors::Vision),
+            (12, Sensors::Imu),
+        ] {
+            let m = rod(n, sensors, 1.0).unwrap();
+            let layout = Layout {
+                mode: Mode::Spatial,
+                num_segments: n,
+            };
+            let unit = m.total_length_mm() / n as f64;
+            let selection = Selection {
+                positions: sensors != Sensors::Imu,
+                tangents: sensors != Sensors::Vision,
+            };
+            let problem = ReconstructionProblem::map(
+                layout,
+                &m,
+                unit,
+                selection,
+                &crate::NoiseModel::default(),
+            );
+            let previous = crate::reconstruct(&rod(n, sensors, 0.99).unwrap(), &estimate_only());
+            let start = crate::reconstruct::warm_start(layout, &previous.unwrap().spline, unit)
+                .expect("same layout");
+            let mut formulation = Formulation::new(problem);
+            let report = formulation.solve(&start, &SolverOptions::default());
+            assert_eq!(
+                report.termination,
+                Termination::Converged,
+                "N = {n}, {sensors}"
+            );
+            let (x, y) = (
+                formulation.solution().to_vec(),
+                formulation.multipliers().to_vec(),
+            );
+            let problem = formulation.into_problem();
+            let mut hessian = problem.hessian_pattern();
+            problem.lagrangian_hessian(&x, &y, &mut hessian);
+            let band = constrained_covariance(&problem, &x, &hessian)
+                .unwrap_or_else(|| panic!("N = {n}, {sensors}: not certified"));
+            let dense = dense_covariance(&problem, &x, &mut hessian);
+            let error = (&band - &dense).amax();
+            assert!(
+                error < 1e-9 * dense.amax(),
+                "N = {n}, {sensors}: {error} of {}",
+                dense.amax()
+            );
         }
     }
 

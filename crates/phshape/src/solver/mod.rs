@@ -15,12 +15,14 @@
 //! stops falling at a stationary point of `|c|^2` is reported as
 //! [`Termination::Infeasible`].
 
+mod covariance;
 mod derivative_check;
 mod hessian;
 mod kkt;
 mod sparse;
 mod trust_region;
 
+pub(crate) use covariance::constrained_covariance;
 pub use derivative_check::{check_derivatives, DerivativeCheck};
 pub use hessian::{Chain, Hessian};
 pub(crate) use sparse::dot;
