@@ -190,9 +190,9 @@ impl Posterior {
         PhSpline::from_coefficients(a, b, self.base_mm)
     }
 
-    /// Covariance of `quantity(spline)` (any vector the spline determines), by central
-    /// differences of the spline in the unknowns.
-    pub fn covariance_of(&self, quantity: impl Fn(&PhSpline) -> Vec<f64>) -> DMatrix<f64> {
+    /// `d quantity / dx` at the estimate by central differences of the spline in the
+    /// unknowns (outputs x unknowns).
+    fn derivative_of(&self, quantity: impl Fn(&PhSpline) -> Vec<f64>) -> DMatrix<f64> {
         let n = self.x.len();
         let step = DIFFERENCE_STEP * (1.0 + self.x.iter().fold(0.0f64, |m, v| m.max(v.abs())));
         let outputs = quantity(&self.spline_at(&self.x)).len();
@@ -208,30 +208,50 @@ impl Posterior {
                 derivative[(i, j)] = (p - q) / (2.0 * step);
             }
         }
+        derivative
+    }
+
+    /// Covariance of `quantity(spline)` (any vector the spline determines), by central
+    /// differences of the spline in the unknowns.
+    pub fn covariance_of(&self, quantity: impl Fn(&PhSpline) -> Vec<f64>) -> DMatrix<f64> {
+        let derivative = self.derivative_of(quantity);
         &derivative * &self.covariance * derivative.transpose()
+    }
+
+    /// The 3x3 diagonal blocks of the covariance of `quantity(spline)` (`3 count`
+    /// values): each block from its rows of `D Sigma` alone, where the whole `D Sigma D^T`
+    /// took another product of order `3 count` (a third of the knot covariances' time at
+    /// N = 100).
+    fn block_covariances(&self, quantity: impl Fn(&PhSpline) -> Vec<f64>) -> Vec<Matrix3<f64>> {
+        let derivative = self.derivative_of(quantity);
+        let spread = &derivative * &self.covariance;
+        (0..derivative.nrows() / 3)
+            .map(|i| {
+                let block = spread.rows(3 * i, 3) * derivative.rows(3 * i, 3).transpose();
+                Matrix3::from_fn(|r, c| 0.5 * (block[(r, c)] + block[(c, r)]))
+            })
+            .collect()
     }
 
     /// The 3x3 covariance of every knot position, mm^2 (zero at the anchored base).
     pub fn knot_covariances_mm2(&self) -> Vec<Matrix3<f64>> {
         let knots = self.layout.num_segments + 1;
-        let full = self.covariance_of(|s| {
+        self.block_covariances(|s| {
             (0..knots)
                 .flat_map(|k| s.knot_position_mm(k).iter().copied().collect::<Vec<_>>())
                 .collect()
-        });
-        blocks(&full, knots)
+        })
     }
 
     /// The 3x3 covariance of each of `count` points uniform in arc length (those of
     /// [`PhSpline::sample_uniform`]), mm^2.
     pub fn sample_covariances_mm2(&self, count: usize) -> Vec<Matrix3<f64>> {
-        let full = self.covariance_of(|s| {
+        self.block_covariances(|s| {
             s.sample_uniform(count)
                 .iter()
                 .flat_map(|p| p.position_mm.iter().copied().collect::<Vec<_>>())
                 .collect()
-        });
-        blocks(&full, count)
+        })
     }
 
     /// One standard deviation of each segment's length, mm (zero for hard lengths).
@@ -239,17 +259,6 @@ impl Posterior {
         let full = self.covariance_of(|s| s.segment_lengths_mm());
         full.diagonal().iter().map(|v| v.max(0.0).sqrt()).collect()
     }
-}
-
-/// The 3x3 diagonal blocks of a `3 count x 3 count` covariance.
-fn blocks(full: &DMatrix<f64>, count: usize) -> Vec<Matrix3<f64>> {
-    (0..count)
-        .map(|i| {
-            let block = full.view((3 * i, 3 * i), (3, 3));
-            let symmetric = (block + block.transpose()) * 0.5;
-            Matrix3::from_fn(|r, c| symmetric[(r, c)])
-        })
-        .collect()
 }
 
 /// Per-axis standard deviations (square roots of the diagonal) of a covariance.
