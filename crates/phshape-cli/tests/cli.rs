@@ -926,7 +926,12 @@ fn bench_prints_the_tables_and_the_growth_exponent() {
         );
     }
     assert!(!text.contains("not converged"), "{text}");
-    assert_eq!(text.matches("Time ~ N^").count(), 4, "{text}");
+    // Cold and warm for both estimate tables, and the default options' table.
+    assert_eq!(text.matches("Time ~ N^").count(), 5, "{text}");
+    assert!(
+        text.contains("## Growth with N: vision, cold, with tests and posterior"),
+        "{text}"
+    );
     assert!(
         text.contains("## Robustness study throughput") && text.contains("| IMU |"),
         "{text}"

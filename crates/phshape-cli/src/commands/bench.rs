@@ -207,6 +207,28 @@ pub fn run(settings: &BenchSettings, mut progress: impl FnMut(&str)) -> anyhow::
             }
         }
     }
+    // The default options' whole reconstruction: the sensor tests and the posterior (each
+    // column of the covariance a solve of the band KKT system) on top of the estimate.
+    let _ = writeln!(
+        out,
+        "\n## Growth with N: vision, cold, with tests and posterior (the default options)\n\n| case | median us | p90 us | iterations | solves timed |\n|---|---|---|---|---|"
+    );
+    let mut full_points = Vec::new();
+    for &n in &settings.segments {
+        let label = format!("N = {n}");
+        progress(&format!("vision with tests and posterior: {label}"));
+        let case = Case::new(n, Sensors::Vision, false, &full)?;
+        let timing = time_case(&case, &full, 3, settings.budget)?;
+        row(&mut out, &label, &timing);
+        full_points.push((n, timing.median));
+    }
+    if let Some(p) = growth_exponent(&full_points) {
+        let _ = writeln!(
+            out,
+            "\nTime ~ N^{p:.2} (least squares over N = {:?}).",
+            settings.segments
+        );
+    }
     let _ = writeln!(
         out,
         "\n## Robustness study throughput (N = 3, 100 samples, +-3 mm / 5 deg uniform noise, default options, all threads)\n\n| sensors | wall time ms | samples per second |\n|---|---|---|"
