@@ -337,6 +337,11 @@ fn run_stage(
 /// `Err` for input that cannot be posed (see [`Error`]), or a noise model that cannot weigh it
 /// ([`NoiseModel::validate`]); a solve that does not converge or
 /// constraints that cannot be met come back as `Ok` with the [`Status`] saying so.
+///
+/// Each thread keeps the solver workspace of its last solve for its next one (its band
+/// factorizations' buffers, a few MB at 100 segments; the results do not depend on it).
+/// For frames of one manipulator, [`crate::Tracker`] also keeps the problem and the last
+/// factorization, and allocates nothing per frame.
 pub fn reconstruct(
     measurements: &Measurements,
     options: &ReconstructOptions,
