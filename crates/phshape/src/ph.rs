@@ -92,6 +92,14 @@ impl PhQuintic {
         }
     }
 
+    /// The same segment moved by `offset`.
+    pub fn translated(&self, offset: Vector3<f64>) -> Self {
+        Self {
+            control_points: self.control_points.map(|p| p + offset),
+            ..*self
+        }
+    }
+
     /// The Hopf control values `(alpha_0, alpha_1, alpha_2)`.
     pub fn alpha(&self) -> [Complex<f64>; 3] {
         self.alpha

@@ -72,6 +72,41 @@ impl PhSpline {
         }
     }
 
+    /// This spline with coefficient pair `k` replaced by `(a, b)`, in `O(N)` with a small
+    /// constant: the (at most three) segments the pair shapes are built anew, the later ones
+    /// moved with the last one's end (the posterior's central differences build one such
+    /// spline per unknown and direction).
+    ///
+    /// # Panics
+    /// If `k > N + 1`.
+    pub fn with_pair(&self, k: usize, a: Complex<f64>, b: Complex<f64>) -> PhSpline {
+        let mut out = self.clone();
+        out.a[k] = a;
+        out.b[k] = b;
+        let n = self.segments.len();
+        // Segment i (1..=N) takes the pairs i - 1, i, i + 1.
+        let (first, last) = (k.saturating_sub(1).max(1), (k + 1).min(n));
+        for i in first..=last {
+            let start = if i == 1 {
+                self.segments[0].start()
+            } else {
+                out.segments[i - 2].end()
+            };
+            let (a, b) = (&out.a, &out.b);
+            let alpha = [(a[i - 1] + a[i]) * 0.5, a[i], (a[i] + a[i + 1]) * 0.5];
+            let beta = [(b[i - 1] + b[i]) * 0.5, b[i], (b[i] + b[i + 1]) * 0.5];
+            out.segments[i - 1] = PhQuintic::new(alpha, beta, start);
+        }
+        let offset = out.segments[last - 1].end() - self.segments[last - 1].end();
+        for segment in &mut out.segments[last..] {
+            *segment = segment.translated(offset);
+        }
+        for i in first..=n {
+            out.knot_arc_lengths[i] = out.knot_arc_lengths[i - 1] + out.segments[i - 1].length();
+        }
+        out
+    }
+
     /// The coefficients `a_k`, `k = 0..=N+1`.
     pub fn a(&self) -> &[Complex<f64>] {
         &self.a
@@ -258,6 +293,47 @@ mod tests {
         for k in 0..=4 {
             let s = spline.knot_arc_lengths_mm()[k];
             assert!((spline.position_at_arc_length(s) - spline.knot_position_mm(k)).norm() < 1e-9);
+        }
+    }
+
+    /// A replaced pair gives the spline built from the changed coefficients: at the ends
+    /// and inside, for one segment and several.
+    #[test]
+    fn a_replaced_pair_is_the_spline_of_the_changed_coefficients() {
+        for n in [1, 2, 5] {
+            let spline = random_spline(n, 40 + n as u64);
+            for k in 0..n + 2 {
+                let (a, b) = (
+                    spline.a()[k] + Complex::new(0.3, -0.2),
+                    spline.b()[k] + Complex::new(-0.1, 0.4),
+                );
+                let replaced = spline.with_pair(k, a, b);
+                let (mut ea, mut eb) = (spline.a().to_vec(), spline.b().to_vec());
+                ea[k] = a;
+                eb[k] = b;
+                let expected = PhSpline::from_coefficients(ea, eb, spline.knot_position_mm(0));
+                assert_eq!(replaced.a(), expected.a());
+                for j in 0..=n {
+                    let (p, q) = (replaced.knot_position_mm(j), expected.knot_position_mm(j));
+                    assert!(
+                        (p - q).norm() < 1e-12 * (1.0 + q.norm()),
+                        "n {n} k {k} j {j}"
+                    );
+                    let (s, t) = (
+                        replaced.knot_arc_lengths_mm()[j],
+                        expected.knot_arc_lengths_mm()[j],
+                    );
+                    assert!((s - t).abs() < 1e-12 * (1.0 + t), "n {n} k {k} j {j}");
+                }
+                let (p, q) = (
+                    replaced.position_at_arc_length(0.7 * replaced.total_length_mm()),
+                    expected.position_at_arc_length(0.7 * expected.total_length_mm()),
+                );
+                assert!((p - q).norm() < 1e-10 * (1.0 + q.norm()), "n {n} k {k}");
+                // (The change is not nothing: the end moved.)
+                let moved = expected.knot_position_mm(n) - spline.knot_position_mm(n);
+                assert!(moved.norm() > 1e-6, "n {n} k {k}");
+            }
         }
     }
 }

@@ -191,18 +191,26 @@ impl Posterior {
     }
 
     /// `d quantity / dx` at the estimate by central differences of the spline in the
-    /// unknowns (outputs x unknowns).
+    /// unknowns (outputs x unknowns). A shifted unknown changes one coefficient pair, so
+    /// each shifted spline is the estimate's with that pair replaced
+    /// ([`PhSpline::with_pair`]).
     fn derivative_of(&self, quantity: impl Fn(&PhSpline) -> Vec<f64>) -> DMatrix<f64> {
         let n = self.x.len();
         let step = DIFFERENCE_STEP * (1.0 + self.x.iter().fold(0.0f64, |m, v| m.max(v.abs())));
-        let outputs = quantity(&self.spline_at(&self.x)).len();
+        let estimate = self.spline_at(&self.x);
+        let outputs = quantity(&estimate).len();
         let mut derivative = DMatrix::zeros(outputs, n);
         let mut shifted = self.x.clone();
+        let (block, scale) = (self.layout.mode.block_size(), self.unit_mm.sqrt());
+        let shifted_spline = |x: &[f64], k: usize| {
+            let (a, b) = self.layout.coefficient(x, k);
+            estimate.with_pair(k, a * scale, b * scale)
+        };
         for j in 0..n {
             shifted[j] = self.x[j] + step;
-            let plus = quantity(&self.spline_at(&shifted));
+            let plus = quantity(&shifted_spline(&shifted, j / block));
             shifted[j] = self.x[j] - step;
-            let minus = quantity(&self.spline_at(&shifted));
+            let minus = quantity(&shifted_spline(&shifted, j / block));
             shifted[j] = self.x[j];
             for (i, (p, q)) in plus.iter().zip(&minus).enumerate() {
                 derivative[(i, j)] = (p - q) / (2.0 * step);
@@ -238,7 +246,10 @@ impl Posterior {
         let knots = self.layout.num_segments + 1;
         self.block_covariances(|s| {
             (0..knots)
-                .flat_map(|k| s.knot_position_mm(k).iter().copied().collect::<Vec<_>>())
+                .flat_map(|k| {
+                    let p = s.knot_position_mm(k);
+                    [p.x, p.y, p.z]
+                })
                 .collect()
         })
     }
@@ -249,7 +260,7 @@ impl Posterior {
         self.block_covariances(|s| {
             s.sample_uniform(count)
                 .iter()
-                .flat_map(|p| p.position_mm.iter().copied().collect::<Vec<_>>())
+                .flat_map(|p| [p.position_mm.x, p.position_mm.y, p.position_mm.z])
                 .collect()
         })
     }
