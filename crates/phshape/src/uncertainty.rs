@@ -300,20 +300,27 @@ mod tests {
         }
     }
 
-    /// On solved reconstructions (coefficient form, markers in the chain) the band route
-    /// certifies the Hessian and gives the dense route's covariance.
+    /// On solved reconstructions (coefficient form, markers in the chain; hard lengths, or
+    /// extensible ones with no constraint rows but the gauge) the band route certifies the
+    /// Hessian and gives the dense route's covariance.
     #[test]
     fn the_band_covariance_is_the_dense_one_on_reconstructions() {
         use crate::benchmark::{estimate_only, rod, Sensors};
         use crate::layout::Mode;
         use crate::problem::{Formulation, Selection};
         use crate::solver::{Problem, SolverOptions, Termination};
-        for (n, sensors) in [
-            (3, Sensors::Vision),
-            (3, Sensors::P23),
-            (6, Sensors::Fusion),
-            (12, Sensors::Vision),
-            (12, Sensors::Imu),
+        let extensible = crate::NoiseModel {
+            sigma_length_mm: Some(0.5),
+            ..crate::NoiseModel::default()
+        };
+        for (n, sensors, noise) in [
+            (3, Sensors::Vision, crate::NoiseModel::default()),
+            (3, Sensors::P23, crate::NoiseModel::default()),
+            (6, Sensors::Fusion, crate::NoiseModel::default()),
+            (12, Sensors::Vision, crate::NoiseModel::default()),
+            (12, Sensors::Imu, crate::NoiseModel::default()),
+            (6, Sensors::Fusion, extensible.clone()),
+            (12, Sensors::Vision, extensible),
         ] {
             let m = rod(n, sensors, 1.0).unwrap();
             let layout = Layout {
@@ -325,13 +332,7 @@ mod tests {
                 positions: sensors != Sensors::Imu,
                 tangents: sensors != Sensors::Vision,
             };
-            let problem = ReconstructionProblem::map(
-                layout,
-                &m,
-                unit,
-                selection,
-                &crate::NoiseModel::default(),
-            );
+            let problem = ReconstructionProblem::map(layout, &m, unit, selection, &noise);
             let previous = crate::reconstruct(&rod(n, sensors, 0.99).unwrap(), &estimate_only());
             let start = crate::reconstruct::warm_start(layout, &previous.unwrap().spline, unit)
                 .expect("same layout");

@@ -64,8 +64,8 @@ mod tests {
     use super::*;
     use crate::solver::SymmetricSink;
 
-    /// A chain of `n` unknowns: precision `diag(2) + neighbours 0.5` plus a dense-free
-    /// chain row, the constraint `x_0 + x_1 = 0` and a gauge-free start.
+    /// `n` unknowns with a tridiagonal precision (`2 + 0.1 i` on the diagonal, 0.5 beside
+    /// it) and the constraint `x_0 + x_1 = 0`; no gauge, no chain.
     struct Toy {
         n: usize,
     }
