@@ -319,7 +319,7 @@ mod tests {
             (6, Sensors::Fusion, crate::NoiseModel::default()),
             (12, Sensors::Vision, crate::NoiseModel::default()),
             (12, Sensors::Imu, crate::NoiseModel::default()),
-            (6, Sensors::Fusion, extensible.clone()),
+            (6, Sensors::Fusion, extensible),
             (12, Sensors::Vision, extensible),
         ] {
             let m = rod(n, sensors, 1.0).unwrap();
