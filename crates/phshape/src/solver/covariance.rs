@@ -18,6 +18,10 @@ use super::kkt::LiftedKkt;
 use super::{Hessian, Problem, RowWindows};
 use nalgebra::DMatrix;
 
+/// Columns of the covariance solved together ([`LiftedKkt::solve_unit_columns`]): 16
+/// right-hand sides share each pass over `L`, 128 bytes per row.
+const COLUMN_BLOCK: usize = 16;
+
 /// `Sigma` for the Hessian `hessian` (of `problem`'s shape, [`Problem::hessian_pattern`])
 /// and the rows `[J; G]` of `problem` at `x` (its local gauge rows), column by column from
 /// the factored KKT matrix. `None` when `hessian` is not positive definite on the null space
@@ -46,15 +50,26 @@ pub(crate) fn constrained_covariance(
     }
     let mut covariance = DMatrix::zeros(n, n);
     let (mut unit, mut column) = (vec![0.0; n], vec![0.0; n]);
-    for j in 0..n {
+    let mut j = 0;
+    while j < n {
+        // After the first, checked solve (whose pivots give the inertia), the columns go
+        // in blocks through one pass of the factorization each where it allows.
+        let block = j..(j + COLUMN_BLOCK).min(n);
+        if j > 0 && kkt.solve_unit_columns(n, block.clone(), &mut covariance) {
+            j = block.end;
+            continue;
+        }
         unit[j] = 1.0;
         let solved = kkt.solve(&unit, &mut column);
         unit[j] = 0.0;
-        // (The inertia is read from the pivots the first solve checked.)
         if !solved || (j == 0 && !kkt.minimizes_on_null_space()) {
             return None;
         }
         covariance.column_mut(j).copy_from_slice(&column);
+        j += 1;
+    }
+    if covariance.iter().any(|v| !v.is_finite()) {
+        return None;
     }
     Some((&covariance + covariance.transpose()) * 0.5)
 }

@@ -1245,6 +1245,36 @@ impl LiftedKkt {
         t.iter().all(|v| v.is_finite())
     }
 
+    /// The primal parts (`n` unknowns) of the solutions for the right-hand sides
+    /// `[e_j; 0; 0]`, `j` in `columns`, into the same columns of `out`, all in one pass of
+    /// the factorization ([`BandLu::solve_many_symmetric`]). `false`, and `out` untouched,
+    /// unless the system is a checked `L D L^T` alone (no unknowns eliminated, no orbit
+    /// correction, no LU, no permuted order): [`Self::solve`] then, column by column.
+    pub fn solve_unit_columns(
+        &self,
+        n: usize,
+        columns: std::ops::Range<usize>,
+        out: &mut nalgebra::DMatrix<f64>,
+    ) -> bool {
+        if !self.ok || self.woodbury || self.correction_pending || self.any_eliminated {
+            return false;
+        }
+        let k = columns.len();
+        let mut x = vec![0.0; self.work.len() * k];
+        for (c, j) in columns.clone().enumerate() {
+            x[self.position[j] * k + c] = 1.0;
+        }
+        if !self.lu.solve_many_symmetric(&mut x, k) {
+            return false;
+        }
+        for (i, &p) in self.position[..n].iter().enumerate() {
+            for (c, j) in columns.clone().enumerate() {
+                out[(i, j)] = x[p * k + c];
+            }
+        }
+        true
+    }
+
     /// The multipliers `y` of `A`'s first `m` rows in the last solve for `n` primal unknowns
     /// ([`Self::solve_with_rows`]: the solved system's first block row is
     /// `W t + A^T y = rhs`).

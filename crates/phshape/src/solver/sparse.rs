@@ -1328,6 +1328,49 @@ impl BandLu {
         )
     }
 
+    /// `X = A^{-1} X` for the `k` right-hand sides of `x`, stored by rows (row `i`'s `k`
+    /// values together), by the checked `L D L^T` in its natural order: each column of `L`
+    /// updates every right-hand side in one pass over contiguous values (a covariance's
+    /// columns took 3.5 instructions per multiply-add solved one at a time). `false`, and
+    /// `x` untouched, when the factorization is not such a one (the LU, an `L D L^T` whose
+    /// first solve has not checked it, or one in another elimination order).
+    ///
+    /// # Panics
+    /// If `x` does not hold `k` values per row.
+    pub fn solve_many_symmetric(&self, x: &mut [f64], k: usize) -> bool {
+        if !(self.ok && self.symmetric && self.checked && self.order.is_empty()) {
+            return false;
+        }
+        let (n, stride) = (self.n, self.kl + 1);
+        assert_eq!(x.len(), n * k, "k values per row");
+        // Column `j` of `L` below the diagonal: rows `j + 1 ..= extent[j]`.
+        let column = |j: usize| &self.ldl[j * stride + 1..=j * stride + self.extent[j] - j];
+        for j in 0..n {
+            let (head, tail) = x.split_at_mut((j + 1) * k);
+            let y = &head[j * k..];
+            for (row, &l) in tail.chunks_exact_mut(k).zip(column(j)) {
+                for (t, &v) in row.iter_mut().zip(y) {
+                    *t -= l * v;
+                }
+            }
+        }
+        for (row, d) in x.chunks_exact_mut(k).zip(self.ldl.iter().step_by(stride)) {
+            for v in row {
+                *v /= d;
+            }
+        }
+        for j in (0..n).rev() {
+            let (head, tail) = x.split_at_mut((j + 1) * k);
+            let row = &mut head[j * k..];
+            for (next, &l) in tail.chunks_exact(k).zip(column(j)) {
+                for (t, &v) in row.iter_mut().zip(next) {
+                    *t -= l * v;
+                }
+            }
+        }
+        true
+    }
+
     /// `x = A^{-1} x` in place by the symmetric factorization (in its elimination order).
     fn solve_symmetric(&mut self, x: &mut [f64]) {
         if self.order.is_empty() {
@@ -1746,6 +1789,48 @@ mod tests {
                 }
             }
             assert!(solutions.windows(2).all(|w| w[0] == w[1]), "n={n}");
+        }
+    }
+
+    /// Many right-hand sides in one pass solve as each does alone (to roundoff: the sums
+    /// run in another order), and only once the first solve has checked the factorization.
+    #[test]
+    fn many_right_hand_sides_solve_as_one_each() {
+        let (n, k) = (40, 5);
+        let (mut lu, dense) = interleaved_kkt(n, 31, true);
+        assert!(lu.factor_symmetric(&[]));
+        let columns: Vec<Vec<f64>> = (0..k)
+            .map(|c| {
+                (0..n)
+                    .map(|i| ((i * (c + 2)) as f64 * 0.37).cos())
+                    .collect()
+            })
+            .collect();
+        let mut rows = vec![0.0; n * k];
+        for (c, column) in columns.iter().enumerate() {
+            for (i, v) in column.iter().enumerate() {
+                rows[i * k + c] = *v;
+            }
+        }
+        let unchecked = rows.clone();
+        assert!(!lu.solve_many_symmetric(&mut rows, k), "before the check");
+        assert_eq!(rows, unchecked);
+        for (c, column) in columns.iter().enumerate() {
+            let mut x = column.clone();
+            lu.solve_in_place(&mut x);
+            let residual =
+                &dense * DVector::from_vec(x.clone()) - DVector::from_vec(column.clone());
+            assert!(residual.amax() < 1e-10, "{c}");
+            if c == 0 {
+                assert!(lu.solve_many_symmetric(&mut rows, k));
+            }
+            let many: Vec<f64> = (0..n).map(|i| rows[i * k + c]).collect();
+            let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let error = x
+                .iter()
+                .zip(&many)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(error < 1e-12 * scale, "column {c}: {error} of {scale}");
         }
     }
 
