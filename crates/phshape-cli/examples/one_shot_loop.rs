@@ -11,7 +11,8 @@
 //! `SENSORS` is `vision`, `imu`, `fusion` or `p23`. A `warm` solve starts from the
 //! solution of the rod 1 % less bent (`benchmark::Case`). The options are the estimate
 //! alone (`benchmark::estimate_only`), or with `full` the defaults: sensor tests and
-//! posterior.
+//! posterior; `full` also times, once, the posterior's knot covariances and those of 101
+//! samples (what `phshape reconstruct` prints as `std_mm`).
 
 use anyhow::{bail, Context};
 use phshape::benchmark::{estimate_only, Case, Sensors};
@@ -44,13 +45,29 @@ fn main() -> anyhow::Result<()> {
     let case = Case::new(n, sensors, warm, &options)?;
     let started = std::time::Instant::now();
     let mut iterations = 0;
+    let mut last = None;
     for _ in 0..solves {
-        iterations += case.solve(&options)?.report.iterations;
+        let solved = case.solve(&options)?;
+        iterations += solved.report.iterations;
+        last = Some(solved);
     }
     let per = started.elapsed().as_secs_f64() * 1e6 / solves.max(1) as f64;
     println!(
         "{per:.1} us per solve, {:.2} iterations per solve",
         iterations as f64 / solves.max(1) as f64
     );
+    if let Some(posterior) = last.as_ref().and_then(|r| r.posterior.as_ref()) {
+        let started = std::time::Instant::now();
+        let knots = posterior.knot_covariances_mm2();
+        let knots_us = started.elapsed().as_secs_f64() * 1e6;
+        let started = std::time::Instant::now();
+        let samples = posterior.sample_covariances_mm2(101);
+        let samples_us = started.elapsed().as_secs_f64() * 1e6;
+        println!(
+            "posterior: {} knot covariances in {knots_us:.0} us, {} sample covariances in {samples_us:.0} us",
+            knots.len(),
+            samples.len()
+        );
+    }
     Ok(())
 }

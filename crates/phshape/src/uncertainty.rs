@@ -19,7 +19,7 @@
 
 use crate::layout::Layout;
 use crate::problem::ReconstructionProblem;
-use crate::solver::constrained_covariance;
+use crate::solver::{constrained_covariance, constraint_and_gauge_rows};
 use crate::spline::PhSpline;
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 
@@ -111,20 +111,7 @@ fn dense_covariance(
     x: &[f64],
     hessian: &mut crate::solver::Hessian,
 ) -> DMatrix<f64> {
-    use crate::solver::Problem;
-    let (n, m, g) = (
-        problem.num_variables(),
-        problem.num_constraints(),
-        problem.num_gauge_rows(),
-    );
-    let mut jacobian = problem.jacobian_pattern();
-    problem.constraint_jacobian(x, &mut jacobian);
-    let mut gauge = problem.gauge_pattern();
-    problem.gauge_rows(x, &mut gauge);
-    let mut a = DMatrix::zeros(m + g, n);
-    a.view_mut((0, 0), (m, n)).copy_from(&jacobian.to_dense());
-    a.view_mut((m, 0), (g, n)).copy_from(&gauge.to_dense());
-    let z = null_space_basis(&a);
+    let z = null_space_basis(&constraint_and_gauge_rows(problem, x).to_dense());
     let reduced = reduced_matrix(&hessian.to_dense(), &z);
     let inverse = certified_inverse(&reduced).unwrap_or_else(|| {
         // One decomposition for the test and the inverse.

@@ -15,7 +15,7 @@
 //! is `O(n^3)`, and it was 87 % of a default N = 100 reconstruction (42 ms).
 
 use super::kkt::LiftedKkt;
-use super::{Hessian, Problem, RowWindows};
+use super::{constraint_and_gauge_rows, Hessian, Problem};
 use nalgebra::DMatrix;
 
 /// Columns of the covariance solved together ([`LiftedKkt::solve_unit_columns`]): 16
@@ -32,19 +32,10 @@ pub(crate) fn constrained_covariance(
     x: &[f64],
     hessian: &Hessian,
 ) -> Option<DMatrix<f64>> {
-    let (n, m) = (problem.num_variables(), problem.num_constraints());
-    let mut jacobian = problem.jacobian_pattern();
-    problem.constraint_jacobian(x, &mut jacobian);
-    let mut gauge = problem.gauge_pattern();
-    problem.gauge_rows(x, &mut gauge);
-    let windows = (0..jacobian.nrows())
-        .map(|i| (jacobian.window(i).0, jacobian.window(i).1.len()))
-        .chain((0..gauge.nrows()).map(|i| (gauge.window(i).0, gauge.window(i).1.len())));
-    let mut rows = RowWindows::new(n, windows.collect::<Vec<_>>());
-    rows.copy_rows_from(&jacobian, 0);
-    rows.copy_rows_from(&gauge, m);
+    let n = problem.num_variables();
+    let rows = constraint_and_gauge_rows(problem, x);
+    // (A factorization orders and sizes the system itself.)
     let mut kkt = LiftedKkt::default();
-    kkt.prepare(hessian, &rows, false);
     if !kkt.factor(hessian, &rows, None) {
         return None;
     }
@@ -77,7 +68,7 @@ pub(crate) fn constrained_covariance(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solver::SymmetricSink;
+    use crate::solver::{RowWindows, SymmetricSink};
 
     /// `n` unknowns with a tridiagonal precision (`2 + 0.1 i` on the diagonal, 0.5 beside
     /// it) and the constraint `x_0 + x_1 = 0`; no gauge, no chain.

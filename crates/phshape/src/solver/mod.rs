@@ -29,6 +29,23 @@ pub(crate) use sparse::dot;
 pub use sparse::{BandCholesky, BandLu, RowWindows, SymmetricBand, SymmetricSink};
 pub use trust_region::{solve, SolverWorkspace};
 
+/// The rows `[J; G]` of `problem` at `x`: its constraints' Jacobian, then its gauge rows
+/// (the local ones), each on its window.
+pub(crate) fn constraint_and_gauge_rows(problem: &impl Problem, x: &[f64]) -> RowWindows {
+    let mut jacobian = problem.jacobian_pattern();
+    problem.constraint_jacobian(x, &mut jacobian);
+    let mut gauge = problem.gauge_pattern();
+    problem.gauge_rows(x, &mut gauge);
+    let window = |rows: &RowWindows, i: usize| (rows.window(i).0, rows.window(i).1.len());
+    let windows = (0..jacobian.nrows())
+        .map(|i| window(&jacobian, i))
+        .chain((0..gauge.nrows()).map(|i| window(&gauge, i)));
+    let mut rows = RowWindows::new(problem.num_variables(), windows.collect::<Vec<_>>());
+    rows.copy_rows_from(&jacobian, 0);
+    rows.copy_rows_from(&gauge, jacobian.nrows());
+    rows
+}
+
 /// A smooth equality-constrained minimization problem `min f(x) s.t. c(x) = 0`.
 pub trait Problem {
     /// Number of unknowns `n`.
